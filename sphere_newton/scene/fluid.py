@@ -1,0 +1,95 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Fluid builders: add blocks of SPH particles to a Newton ``ModelBuilder``."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+import newton
+
+from ..sph.kernels import lattice_sums
+from ..sph.solver import SolverSPH
+
+
+def _vec3(name: str, value: Sequence[float]) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be three finite numbers; got {value!r}")
+    return arr
+
+
+def particle_mass(spacing: float, density: float, kernel: str = "cubic") -> float:
+    """Mass that puts a cubic lattice of ``spacing`` exactly at ``density`` (support radius 2 x spacing)."""
+    sum_w, _ = lattice_sums(spacing, 2.0 * spacing, kernel)
+    return density / sum_w
+
+
+def add_fluid_block(
+    builder: newton.ModelBuilder,
+    lower: Sequence[float],
+    upper: Sequence[float],
+    spacing: float,
+    density: float = 1000.0,
+    velocity: Sequence[float] = (0.0, 0.0, 0.0),
+    jitter: float = 0.0,
+    seed: int | None = None,
+    kernel: str = "cubic",
+) -> range:
+    """Fill the box ``[lower, upper]`` with fluid particles on a cubic lattice, in the builder's current world.
+
+    Particles sit at the lattice cell centres, so a block touching a wall starts half a spacing from it.
+    Each gets ``sph:rest_density = density`` and ``sph:support_radius = 2 x spacing``, radius
+    ``spacing / 2`` and the mass that puts the lattice at rest density.
+
+    Args:
+        builder: The Newton model builder (the ``sph`` attributes are registered on it if needed).
+        lower, upper: Opposite corners of the block [m].
+        spacing: Particle spacing [m] (> 0).
+        density: Rest density [kg/m^3] (> 0).
+        velocity: Initial velocity [m/s].
+        jitter: Random offset of each particle, as a fraction of the spacing, in [0, 0.5).
+        seed: Seed of the jitter.
+        kernel: Smoothing kernel the mass is calibrated for (``"cubic"`` or ``"wendland_c2"``).
+
+    Returns:
+        The range of the new particles' indices.
+    """
+    lo, hi = _vec3("lower", lower), _vec3("upper", upper)
+    vel = _vec3("velocity", velocity)
+    if not (isinstance(spacing, (int, float)) and math.isfinite(spacing) and spacing > 0.0):
+        raise ValueError(f"spacing must be a positive number [m]; got {spacing!r}")
+    if not (isinstance(density, (int, float)) and math.isfinite(density) and density > 0.0):
+        raise ValueError(f"density must be a positive number [kg/m^3]; got {density!r}")
+    if not (0.0 <= jitter < 0.5):
+        raise ValueError(f"jitter must be in [0, 0.5) (a fraction of the spacing); got {jitter!r}")
+    if np.any(hi - lo < spacing):
+        raise ValueError(f"upper - lower must be at least one spacing on every axis; got lower={lo}, upper={hi}")
+    counts = np.floor((hi - lo) / spacing + 1e-6).astype(int)
+    grid = np.stack(np.meshgrid(*[np.arange(c) for c in counts], indexing="ij"), axis=-1).reshape(-1, 3)
+    pos = lo + (grid + 0.5) * spacing
+    if jitter > 0.0:
+        rng = np.random.default_rng(seed)
+        pos = pos + rng.uniform(-jitter, jitter, pos.shape) * spacing
+    SolverSPH.register_custom_attributes(builder)
+    n = len(pos)
+    start = builder.particle_count
+    mass = particle_mass(spacing, density, kernel)
+    builder.add_particles(
+        pos=[tuple(p) for p in pos],
+        vel=[tuple(vel)] * n,
+        mass=[mass] * n,
+        radius=[0.5 * spacing] * n,
+        flags=[int(newton.ParticleFlags.ACTIVE)] * n,
+        custom_attributes={"sph:rest_density": [float(density)] * n, "sph:support_radius": [2.0 * spacing] * n},
+    )
+    return range(start, start + n)
+
+
+def spacing_for_count(volume: float, count: int) -> float:
+    """Lattice spacing that puts about ``count`` particles into ``volume`` [m^3]."""
+    if count < 1:
+        raise ValueError(f"particle count must be >= 1; got {count}")
+    return (volume / count) ** (1.0 / 3.0)

@@ -1,0 +1,276 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Static (and body-attached) Newton shapes as fluid boundaries, through their signed distance.
+
+Every shape with ``ShapeFlags.COLLIDE_PARTICLES`` is a boundary. Its signed distance comes from
+``newton.geometry.sdf_*``; a shape whose ``sph:container`` attribute is 1 is inverted, so the fluid lives
+*inside* it (a box or sphere tank). A box container counts as its six faces, so corners get the wall
+volume of both faces.
+
+Pressure boundary (default): the wall is a continuum of rest density ``rho0``. A particle near a wall gets
+the density ``rho0 * gamma`` with ``gamma`` the part of its kernel support beyond the wall (tabulated by
+:func:`~sphere_newton.sph.kernels.wall_fraction_table`, exact for the faces, edges and corners of a box
+container), and the pressure force ``-p_i/rho_i^2 rho0 grad gamma``, the exact gradient of that density
+term (so walls conserve energy). The wall distance is shifted (:func:`~sphere_newton.sph.kernels.wall_offset`)
+so a lattice resting on a wall is at rest density, and stretched about the first particle layer
+(:func:`~sphere_newton.sph.kernels.wall_stretch`) so the wall pushes as hard as the mirrored fluid would. Other shapes are treated as their tangent plane at the nearest point.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+import newton
+from newton.geometry import sdf_box, sdf_capsule, sdf_mesh, sdf_sphere
+
+from .kernels import WALL_TABLE_NODES, wall_fraction_table, wall_offset, wall_stretch
+
+GEO_PLANE = wp.constant(int(newton.GeoType.PLANE))
+GEO_SPHERE = wp.constant(int(newton.GeoType.SPHERE))
+GEO_CAPSULE = wp.constant(int(newton.GeoType.CAPSULE))
+GEO_BOX = wp.constant(int(newton.GeoType.BOX))
+GEO_MESH = wp.constant(int(newton.GeoType.MESH))
+SUPPORTED_SHAPES = (newton.GeoType.PLANE, newton.GeoType.SPHERE, newton.GeoType.CAPSULE, newton.GeoType.BOX,
+                    newton.GeoType.MESH)
+FAR = wp.constant(1.0e10)
+
+
+@wp.struct
+class Colliders:
+    """Newton shape arrays that the fluid treats as boundaries (indices into ``model.shape_*``)."""
+
+    count: int
+    index: wp.array[wp.int32]
+    geo_type: wp.array[wp.int32]
+    transform: wp.array[wp.transform]
+    body: wp.array[wp.int32]
+    scale: wp.array[wp.vec3]
+    source: wp.array[wp.uint64]
+    world: wp.array[wp.int32]
+    container: wp.array[wp.int32]
+    wall_table: wp.array[wp.vec4]  # C, dC/da, dC/db, dC/dc on WALL_TABLE_NODES^3 nodes over [-1, 1]^3
+    wall_stretch: float  # beta of kernels.wall_stretch
+    wall_shift: float  # table coordinate q* = beta d / h + shift
+
+
+@wp.func
+def wall_fraction(table: wp.array[wp.vec4], a: float, b: float, c: float) -> wp.vec4:
+    """Trilinear interpolation of the fluid-side kernel fraction C(a, b, c) and its partial derivatives."""
+    scale = 0.5 * float(WALL_TABLE_NODES - 1)
+    fa = (wp.clamp(a, -1.0, 1.0) + 1.0) * scale
+    fb = (wp.clamp(b, -1.0, 1.0) + 1.0) * scale
+    fc = (wp.clamp(c, -1.0, 1.0) + 1.0) * scale
+    ia = wp.min(int(fa), WALL_TABLE_NODES - 2)
+    ib = wp.min(int(fb), WALL_TABLE_NODES - 2)
+    ic = wp.min(int(fc), WALL_TABLE_NODES - 2)
+    ta = fa - float(ia)
+    tb = fb - float(ib)
+    tc = fc - float(ic)
+    n = WALL_TABLE_NODES
+    out = wp.vec4(0.0)
+    for da in range(2):
+        wa = wp.where(da == 0, 1.0 - ta, ta)
+        for db in range(2):
+            wb = wp.where(db == 0, 1.0 - tb, tb)
+            for dc in range(2):
+                wc = wp.where(dc == 0, 1.0 - tc, tc)
+                out += table[((ia + da) * n + ib + db) * n + ic + dc] * (wa * wb * wc)
+    return out
+
+
+@wp.func
+def local_sdf(geo_type: int, scale: wp.vec3, source: wp.uint64, p: wp.vec3) -> float:
+    """Signed distance of a solid shape in its own frame (negative inside)."""
+    if geo_type == GEO_PLANE:
+        return p[2]
+    if geo_type == GEO_SPHERE:
+        return sdf_sphere(p, scale[0])
+    if geo_type == GEO_CAPSULE:
+        return sdf_capsule(p, scale[0], scale[1], 2)
+    if geo_type == GEO_BOX:
+        return sdf_box(p, scale[0], scale[1], scale[2])
+    if geo_type == GEO_MESH:
+        s = wp.min(wp.min(scale[0], scale[1]), scale[2])
+        return sdf_mesh(source, wp.cw_div(p, scale), 1.0e3) * s
+    return FAR
+
+
+@wp.func
+def shape_world_transform(c: Colliders, k: int, body_q: wp.array[wp.transform]) -> wp.transform:
+    X = c.transform[k]
+    b = c.body[k]
+    if b >= 0:
+        X = wp.transform_multiply(body_q[b], X)
+    return X
+
+
+@wp.func
+def box_container_terms(
+    c: Colliders, rot: wp.quat, sc: wp.vec3, p: wp.vec3, h: float
+) -> tuple[float, wp.vec3, float, wp.vec3]:
+    """Wall terms inside a box container (local point p, half extents sc): the nearer face on each axis,
+    with edges and corners exact from the 3D table. Returns (gamma, grad gamma, d_min, normal at d_min)."""
+    sx = wp.where(p[0] >= 0.0, 1.0, -1.0)
+    sy = wp.where(p[1] >= 0.0, 1.0, -1.0)
+    sz = wp.where(p[2] >= 0.0, 1.0, -1.0)
+    dx = sc[0] - sx * p[0]
+    dy = sc[1] - sy * p[1]
+    dz = sc[2] - sz * p[2]
+    d_min = dx
+    nl = wp.vec3(-sx, 0.0, 0.0)
+    if dy < d_min:
+        d_min = dy
+        nl = wp.vec3(0.0, -sy, 0.0)
+    if dz < d_min:
+        d_min = dz
+        nl = wp.vec3(0.0, 0.0, -sz)
+    beta = c.wall_stretch
+    qx = beta * dx / h + c.wall_shift
+    qy = beta * dy / h + c.wall_shift
+    qz = beta * dz / h + c.wall_shift
+    gamma = float(0.0)
+    grad = wp.vec3(0.0)
+    if qx < 1.0 or qy < 1.0 or qz < 1.0:
+        f = wall_fraction(c.wall_table, qx, qy, qz)
+        gamma = 1.0 - f[0]
+        # gamma = 1 - C(q) and d(dist_k)/dp_k = -sign_k
+        grad = wp.quat_rotate(rot, wp.vec3(sx * f[1], sy * f[2], sz * f[3]) * (beta / h))
+    return gamma, grad, d_min, wp.quat_rotate(rot, nl)
+
+
+@wp.func
+def shape_terms(
+    c: Colliders, k: int, rot: wp.quat, p: wp.vec3, h: float
+) -> tuple[float, wp.vec3, float, wp.vec3]:
+    """Wall terms of any other shape: its signed distance and normal, the wall as the tangent plane."""
+    geo = c.geo_type[k]
+    sc = c.scale[k]
+    src = c.source[k]
+    inverted = c.container[k] != 0
+    d = float(0.0)
+    nl = wp.vec3(0.0, 0.0, 1.0)
+    if inverted and geo == GEO_SPHERE:
+        r = wp.length(p)
+        d = sc[0] - r
+        if r > 1.0e-9:
+            nl = -p / r
+    else:
+        d = local_sdf(geo, sc, src, p)
+        if geo != GEO_PLANE:
+            e = 0.01 * h
+            ex = wp.vec3(e, 0.0, 0.0)
+            ey = wp.vec3(0.0, e, 0.0)
+            ez = wp.vec3(0.0, 0.0, e)
+            gv = wp.vec3(
+                local_sdf(geo, sc, src, p + ex) - local_sdf(geo, sc, src, p - ex),
+                local_sdf(geo, sc, src, p + ey) - local_sdf(geo, sc, src, p - ey),
+                local_sdf(geo, sc, src, p + ez) - local_sdf(geo, sc, src, p - ez),
+            )
+            gl = wp.length(gv)
+            if gl > 1.0e-12:
+                nl = gv / gl
+        if inverted:
+            d = -d
+            nl = -nl
+    n = wp.quat_rotate(rot, nl)
+    gamma = float(0.0)
+    grad = wp.vec3(0.0)
+    q = c.wall_stretch * d / h + c.wall_shift
+    if q < 1.0:
+        f = wall_fraction(c.wall_table, q, 1.0, 1.0)
+        gamma = 1.0 - f[0]
+        grad = -n * (f[1] * c.wall_stretch / h)
+    return gamma, grad, d, n
+
+
+@wp.func
+def sample_colliders(
+    c: Colliders, body_q: wp.array[wp.transform], x: wp.vec3, world: int, h: float
+) -> tuple[float, wp.vec3, float, wp.vec3]:
+    """Boundary terms at point x of a particle in ``world``.
+
+    Returns (gamma sum, gradient of the gamma sum [1/m], smallest distance d_min [m], wall normal at d_min
+    pointing into the fluid).
+    """
+    gamma = float(0.0)
+    grad = wp.vec3(0.0)
+    d_min = float(FAR)
+    n_min = wp.vec3(0.0, 0.0, 1.0)
+    for k in range(c.count):
+        w = c.world[k]
+        if w >= 0 and w != world:
+            continue
+        X = shape_world_transform(c, k, body_q)
+        p = wp.transform_point(wp.transform_inverse(X), x)
+        rot = wp.transform_get_rotation(X)
+        g = float(0.0)
+        gv = wp.vec3(0.0)
+        d = float(0.0)
+        n = wp.vec3(0.0)
+        if c.container[k] != 0 and c.geo_type[k] == GEO_BOX:
+            g, gv, d, n = box_container_terms(c, rot, c.scale[k], p, h)
+        else:
+            g, gv, d, n = shape_terms(c, k, rot, p, h)
+        gamma += g
+        grad += gv
+        if d < d_min:
+            d_min = d
+            n_min = n
+    return gamma, grad, d_min, n_min
+
+
+def build_colliders(model: newton.Model, kernel: str) -> Colliders:
+    """Collect the model's particle-colliding shapes into a :class:`Colliders` struct.
+
+    Raises ``ValueError`` naming the shape for shape types the fluid cannot use as a boundary.
+    """
+    device = model.device
+    flags = model.shape_flags.numpy() if model.shape_count else np.zeros(0, np.int32)
+    types = model.shape_type.numpy() if model.shape_count else np.zeros(0, np.int32)
+    sph = getattr(model, "sph", None)
+    container_all = getattr(sph, "container", None)
+    container_all = container_all.numpy() if container_all is not None else np.zeros(len(flags), np.int32)
+    keep = []
+    for s in range(model.shape_count):
+        if not flags[s] & int(newton.ShapeFlags.COLLIDE_PARTICLES):
+            continue
+        if int(types[s]) not in [int(t) for t in SUPPORTED_SHAPES]:
+            label = model.shape_label[s] if getattr(model, "shape_label", None) else str(s)
+            raise ValueError(
+                f"shape {label!r} (index {s}) has type {newton.GeoType(int(types[s])).name}, which the SPH boundary "
+                f"does not support; supported: {', '.join(t.name for t in SUPPORTED_SHAPES)}"
+            )
+        keep.append(s)
+    idx = np.asarray(keep, dtype=np.int32)
+
+    def pick(arr, dtype, fallback_shape):
+        if len(idx) == 0:
+            return wp.zeros(1, dtype=dtype, device=device)
+        return wp.array(arr.numpy()[idx], dtype=dtype, device=device)
+
+    c = Colliders()
+    c.count = len(idx)
+    c.index = wp.array(idx if len(idx) else np.zeros(1, np.int32), dtype=wp.int32, device=device)
+    c.geo_type = pick(model.shape_type, wp.int32, ())
+    c.transform = pick(model.shape_transform, wp.transform, ())
+    c.body = pick(model.shape_body, wp.int32, ())
+    c.scale = pick(model.shape_scale, wp.vec3, ())
+    c.source = pick(model.shape_source_ptr, wp.uint64, ())
+    c.world = pick(model.shape_world, wp.int32, ())
+    c.container = wp.array(container_all[idx] if len(idx) else np.zeros(1, np.int32), dtype=wp.int32, device=device)
+    table = _wall_table(kernel)
+    c.wall_table = wp.array(table[0].reshape(-1, 4).astype(np.float32), dtype=wp.vec4, device=device)
+    c.wall_stretch = table[2]
+    c.wall_shift = 0.25 * (1.0 - table[2]) + table[1]
+    return c
+
+
+_WALL_TABLES: dict[str, tuple[np.ndarray, float, float]] = {}
+
+
+def _wall_table(kernel: str) -> tuple[np.ndarray, float, float]:
+    if kernel not in _WALL_TABLES:
+        table = wall_fraction_table(kernel)
+        offset = wall_offset(kernel, table)
+        _WALL_TABLES[kernel] = (table, offset, wall_stretch(kernel, table, offset))
+    return _WALL_TABLES[kernel]

@@ -1,0 +1,141 @@
+# SPDX-License-Identifier: Apache-2.0
+"""The validated configuration of :class:`~sphere_newton.sph.SolverSPH`."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+
+METHODS = ("wcsph", "pcisph")
+KERNELS = ("cubic", "wendland_c2")
+VISCOSITY_MODELS = ("artificial", "xsph", "none")
+BOUNDARY_MODES = ("pressure", "simple")
+
+
+def _check_choice(name: str, value: str, allowed: tuple[str, ...]) -> None:
+    if value not in allowed:
+        raise ValueError(f"SPHConfig.{name} must be one of {', '.join(allowed)}; got {value!r}")
+
+
+def _check_range(name: str, value, lo: float | None, hi: float | None, lo_open=False, hi_open=False) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"SPHConfig.{name} must be a finite number; got {value!r}")
+    bad_lo = lo is not None and (value <= lo if lo_open else value < lo)
+    bad_hi = hi is not None and (value >= hi if hi_open else value > hi)
+    if bad_lo or bad_hi:
+        left = "(" if lo_open else "["
+        right = ")" if hi_open else "]"
+        rng = f"{left}{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}{right}"
+        raise ValueError(f"SPHConfig.{name} must be in {rng}; got {value!r}")
+
+
+@dataclass(frozen=True)
+class SPHConfig:
+    """Parameters of the SPH fluid solver. Every field is checked on construction.
+
+    Lengths are in metres, times in seconds, densities in kg/m^3. ``None`` means "derive from the model":
+    the support radius from the ``sph:support_radius`` particle attribute the fluid builders write, the
+    speed of sound from the fluid's height (see :class:`SolverSPH`).
+    """
+
+    method: str = "wcsph"
+    """Pressure solver: ``"wcsph"`` (Tait equation of state) or ``"pcisph"`` (predictive-corrective)."""
+    kernel: str = "cubic"
+    """Smoothing kernel: ``"cubic"`` (cubic spline, the seed's) or ``"wendland_c2"``."""
+    support_radius: float | None = None
+    """Kernel support radius h [m] (the seed's search radius, 2 x particle spacing)."""
+    speed_of_sound: float | None = None
+    """Numerical speed of sound c0 [m/s] (WCSPH stiffness and the artificial viscosity scale)."""
+    tait_exponent: float = 7.0
+    """Exponent gamma of the Tait equation p = rho0 c0^2 / gamma ((rho/rho0)^gamma - 1)."""
+
+    viscosity: str = "artificial"
+    """``"artificial"`` (Monaghan 1992, approaching pairs), ``"xsph"`` (velocity smoothing) or ``"none"``."""
+    viscosity_alpha: float = 0.02
+    """Artificial-viscosity coefficient alpha (dimensionless)."""
+    xsph_epsilon: float = 0.05
+    """XSPH smoothing factor epsilon in [0, 1]."""
+
+    boundary: str = "pressure"
+    """Static collider model: ``"pressure"`` (wall integral density and mirrored pressure, so walls carry
+    the correct hydrostatic load) or ``"simple"`` (the seed's: reflect with restitution, absorb energy)."""
+    restitution: float = 0.7
+    """Simple boundary: normal velocity after a wall hit is ``-restitution`` times the velocity before."""
+    energy_absorption: float = 0.3
+    """Simple boundary: fraction of the tangential kinetic energy absorbed at a wall hit."""
+
+    adaptive_dt: bool = True
+    """If True, ``step(dt)`` advances ``dt`` in CFL-limited substeps; if False, one substep of ``dt``."""
+    cfl: float = 0.4
+    """CFL number lambda of the adaptive step (see docs/solver.md for the formula)."""
+    dt_min: float = 1.0e-6
+    """Smallest allowed substep [s]; a CFL step below it is reported as divergence."""
+    dt_max: float = 5.0e-3
+    """Largest substep [s]."""
+
+    pcisph_tolerance: float = 1.0e-3
+    """PCISPH stops iterating when the mean compression (rho* - rho0)/rho0 is below this."""
+    pcisph_min_iterations: int = 3
+    pcisph_max_iterations: int = 100
+
+    max_density_ratio: float = 1.3
+    """Divergence: any fluid density above this multiple of the rest density."""
+    max_speed: float | None = None
+    """Divergence: any particle faster than this [m/s]; ``None`` uses the speed of sound (Mach 1)."""
+    domain_lower: tuple[float, float, float] | None = None
+    """Lower corner of the domain [m]; particles leaving it are deactivated and counted as lost."""
+    domain_upper: tuple[float, float, float] | None = None
+    """Upper corner of the domain [m]."""
+    check_interval: int = 1
+    """Uncaptured steps between host-side divergence checks (each check synchronises the device)."""
+
+    def __post_init__(self):
+        _check_choice("method", self.method, METHODS)
+        _check_choice("kernel", self.kernel, KERNELS)
+        _check_choice("viscosity", self.viscosity, VISCOSITY_MODELS)
+        _check_choice("boundary", self.boundary, BOUNDARY_MODES)
+        if self.support_radius is not None:
+            _check_range("support_radius", self.support_radius, 0.0, None, lo_open=True)
+        if self.speed_of_sound is not None:
+            _check_range("speed_of_sound", self.speed_of_sound, 0.0, None, lo_open=True)
+        _check_range("tait_exponent", self.tait_exponent, 1.0, 15.0)
+        _check_range("viscosity_alpha", self.viscosity_alpha, 0.0, 1.0)
+        _check_range("xsph_epsilon", self.xsph_epsilon, 0.0, 1.0)
+        _check_range("restitution", self.restitution, 0.0, 1.0)
+        _check_range("energy_absorption", self.energy_absorption, 0.0, 1.0)
+        if not isinstance(self.adaptive_dt, bool):
+            raise ValueError(f"SPHConfig.adaptive_dt must be True or False; got {self.adaptive_dt!r}")
+        _check_range("cfl", self.cfl, 0.0, 1.0, lo_open=True)
+        _check_range("dt_min", self.dt_min, 0.0, None, lo_open=True)
+        _check_range("dt_max", self.dt_max, self.dt_min, 1.0)
+        _check_range("pcisph_tolerance", self.pcisph_tolerance, 0.0, 0.1, lo_open=True)
+        for name in ("pcisph_min_iterations", "pcisph_max_iterations", "check_interval"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ValueError(f"SPHConfig.{name} must be an integer; got {value!r}")
+        _check_range("pcisph_min_iterations", self.pcisph_min_iterations, 1, 1000)
+        _check_range("pcisph_max_iterations", self.pcisph_max_iterations, self.pcisph_min_iterations, 10000)
+        _check_range("check_interval", self.check_interval, 1, None)
+        _check_range("max_density_ratio", self.max_density_ratio, 1.0, None, lo_open=True)
+        if self.max_speed is not None:
+            _check_range("max_speed", self.max_speed, 0.0, None, lo_open=True)
+        if (self.domain_lower is None) != (self.domain_upper is None):
+            raise ValueError("SPHConfig.domain_lower and SPHConfig.domain_upper must be given together")
+        if self.domain_lower is not None:
+            for name in ("domain_lower", "domain_upper"):
+                value = getattr(self, name)
+                if len(value) != 3 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in value):
+                    raise ValueError(f"SPHConfig.{name} must be three finite numbers; got {value!r}")
+            if any(lo >= hi for lo, hi in zip(self.domain_lower, self.domain_upper)):
+                raise ValueError(
+                    f"SPHConfig.domain_lower must be below domain_upper on every axis; "
+                    f"got {self.domain_lower} and {self.domain_upper}"
+                )
+
+    def replace(self, **changes) -> SPHConfig:
+        """A copy with some fields changed (validated again)."""
+        known = {f.name for f in fields(self)}
+        for name in changes:
+            if name not in known:
+                raise ValueError(f"SPHConfig has no field {name!r}")
+        return replace(self, **changes)

@@ -1,0 +1,70 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Divergence detection shared by the fluid kernels: slots of two small device arrays and the error."""
+
+from __future__ import annotations
+
+import warp as wp
+
+# int32 status slots
+S_COND = wp.constant(0)  # substep loop condition (capture_while)
+S_PC_COND = wp.constant(1)  # pressure-iteration loop condition
+S_NAN = wp.constant(2)
+S_DENSITY = wp.constant(3)
+S_SPEED = wp.constant(4)
+S_DT = wp.constant(5)
+S_LOST = wp.constant(6)
+S_SUBSTEP = wp.constant(7)  # substeps taken since the solver was created
+S_BAD_SUBSTEP = wp.constant(8)  # first substep at which a divergence was seen
+S_ITER = wp.constant(9)  # pressure iterations of the last substep
+S_STEP_SUBSTEPS = wp.constant(10)  # substeps of the last step() call
+S_ITER_TOTAL = wp.constant(11)  # pressure iterations summed over the last step() call
+STATUS_SIZE = 12
+
+# float32 statistics slots
+F_VMAX = wp.constant(0)
+F_AMAX = wp.constant(1)
+F_REMAINING = wp.constant(2)
+F_DT = wp.constant(3)
+F_ERR_SUM = wp.constant(4)
+F_ERR_MEAN = wp.constant(5)  # mean compression error of the last pressure iteration
+F_RHO_MAX = wp.constant(6)  # largest density ratio rho/rho0 seen in the last substep
+F_BAD_VALUE = wp.constant(7)
+F_TIME = wp.constant(8)
+F_DT_CFL = wp.constant(9)
+F_COUNT = wp.constant(10)  # active fluid particles seen in the last density pass
+F_ERR_SUM_DENSITY = wp.constant(11)  # sum of |rho - rho0| / rho0 in the last density pass
+F_VMAX_LAST = wp.constant(12)  # max fluid speed at the start of the last substep
+STATS_SIZE = 13
+
+NO_SUBSTEP = 2**30
+
+
+class SimulationDivergedError(RuntimeError):
+    """Raised when a simulation blows up. ``step`` is the solver substep, ``cause`` a short reason."""
+
+    def __init__(self, step: int, cause: str, detail: str = ""):
+        self.step = step
+        self.cause = cause
+        msg = f"simulation diverged at substep {step}: {cause}"
+        if detail:
+            msg += f" ({detail})"
+        super().__init__(msg)
+
+
+@wp.func
+def diverged(status: wp.array[wp.int32]) -> bool:
+    return status[S_NAN] + status[S_DENSITY] + status[S_SPEED] + status[S_DT] > 0
+
+
+@wp.func
+def flag_divergence(status: wp.array[wp.int32], stats: wp.array[wp.float32], slot: int, value: float):
+    """Record the first substep at which divergence of kind ``slot`` was seen, and the offending value."""
+    if status[slot] == 0:
+        stats[F_BAD_VALUE] = value
+    status[slot] = 1
+    wp.atomic_min(status, S_BAD_SUBSTEP, status[S_SUBSTEP])
+
+
+@wp.func
+def vec_finite(v: wp.vec3) -> bool:
+    return wp.isfinite(v[0]) and wp.isfinite(v[1]) and wp.isfinite(v[2])

@@ -1,0 +1,60 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Scalar parameters every fluid kernel receives, packed in one Warp struct."""
+
+from __future__ import annotations
+
+import warp as wp
+
+import newton
+
+from .kernels import kernel_w
+
+ACTIVE = wp.constant(int(newton.ParticleFlags.ACTIVE))
+METHOD_WCSPH = wp.constant(0)
+METHOD_PCISPH = wp.constant(1)
+METHOD_IDS = {"wcsph": 0, "pcisph": 1}
+BOUNDARY_PRESSURE = wp.constant(0)
+BOUNDARY_SIMPLE = wp.constant(1)
+BOUNDARY_IDS = {"pressure": 0, "simple": 1}
+WALL_PRESSURE_FACTOR = wp.constant(1.0)
+"""Weight of the wall pressure force ``-p_i/rho_i^2 rho0 grad gamma``: 1 makes it the gradient of the wall's
+density term, so the wall conserves energy (see boundary.py for how the wall is made stiff enough)."""
+
+
+@wp.struct
+class FluidParams:
+    method: int
+    kernel: int
+    h: float  # support radius [m]
+    spacing: float  # particle spacing l = h / 2 [m]
+    c0: float  # speed of sound [m/s]
+    tait_gamma: float
+    viscosity: int
+    alpha: float
+    xsph_eps: float
+    boundary: int
+    restitution: float
+    absorption: float
+    cfl: float
+    dt_min: float
+    dt_max: float
+    adaptive: int
+    max_density_ratio: float
+    max_speed: float
+    has_domain: int
+    domain_lower: wp.vec3
+    domain_upper: wp.vec3
+    pc_tolerance: float
+    pc_min_iter: int
+    pc_max_iter: int
+    pc_lattice_grad2: float  # sum of |grad W|^2 over a full lattice neighbourhood [1/m^8]
+
+
+@wp.func
+def is_fluid(flags: wp.array[wp.int32], rest_density: wp.array[float], i: int) -> bool:
+    return (flags[i] & ACTIVE) != 0 and rest_density[i] > 0.0
+
+
+@wp.func
+def self_density(m: float, p: FluidParams) -> float:
+    return m * kernel_w(0.0, p.h, p.kernel)

@@ -1,0 +1,178 @@
+# SPDX-License-Identifier: Apache-2.0
+"""PCISPH: predictive-corrective incompressible SPH (Solenthaler and Pajarola 2009).
+
+Per substep, with the non-pressure acceleration ``a_np`` fixed, iterate:
+
+1. predict ``x*_i = x_i + dt (v_i + dt (a_np + a_p))``;
+2. predicted density ``rho*_i`` at x* (fluid neighbours plus the wall integral);
+3. ``p_i <- max(p_i + delta_i (rho*_i - rho0), 0)`` with
+   ``delta_i = rho0^2 / (2 dt^2 m_i^2 sum_lattice |grad W|^2)``;
+4. ``a_p = -sum_j m_j (p_i + p_j) / rho0^2 grad W_ij`` plus the mirrored wall term,
+
+until the mean compression ``max(rho* - rho0, 0) / rho0`` is below the tolerance (at least
+``pcisph_min_iterations``, at most ``pcisph_max_iterations``). The loop runs on the device
+(``wp.capture_while``), so a captured step needs no host synchronisation.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from .boundary import Colliders, sample_colliders
+from .diagnostics import F_COUNT, F_DT, F_ERR_MEAN, F_ERR_SUM, S_ITER, S_ITER_TOTAL, S_PC_COND, diverged
+from .kernels import kernel_grad, kernel_w
+from .params import BOUNDARY_PRESSURE, WALL_PRESSURE_FACTOR, FluidParams, is_fluid
+
+
+@wp.kernel
+def pcisph_begin(status: wp.array[wp.int32], pressure: wp.array[float], accel_p: wp.array[wp.vec3]):
+    i = wp.tid()
+    pressure[i] = 0.0
+    accel_p[i] = wp.vec3(0.0)
+    if i == 0:
+        status[S_ITER] = 0
+        status[S_PC_COND] = 1
+        if diverged(status):
+            status[S_PC_COND] = 0
+
+
+@wp.kernel
+def pcisph_predict(
+    stats: wp.array[wp.float32],
+    x: wp.array[wp.vec3],
+    v: wp.array[wp.vec3],
+    accel: wp.array[wp.vec3],
+    accel_p: wp.array[wp.vec3],
+    x_pred: wp.array[wp.vec3],
+):
+    i = wp.tid()
+    dt = stats[F_DT]
+    x_pred[i] = x[i] + dt * (v[i] + dt * (accel[i] + accel_p[i]))
+
+
+@wp.kernel
+def pcisph_correct_pressure(
+    params: FluidParams,
+    colliders: Colliders,
+    body_q: wp.array[wp.transform],
+    grid: wp.uint64,
+    x: wp.array[wp.vec3],
+    x_pred: wp.array[wp.vec3],
+    mass: wp.array[float],
+    flags: wp.array[wp.int32],
+    world: wp.array[wp.int32],
+    rest_density: wp.array[float],
+    stats: wp.array[wp.float32],
+    pressure: wp.array[float],
+):
+    tid = wp.tid()
+    i = wp.hash_grid_point_id(grid, tid)
+    if not is_fluid(flags, rest_density, i):
+        return
+    xi = x_pred[i]
+    w = world[i]
+    rho = mass[i] * kernel_w(0.0, params.h, params.kernel)
+    query = wp.hash_grid_query(grid, x[i], params.h, w)
+    j = int(0)
+    while wp.hash_grid_query_next(query, j):
+        if j == i or not is_fluid(flags, rest_density, j):
+            continue
+        rho += mass[j] * kernel_w(wp.length(xi - x_pred[j]), params.h, params.kernel)
+    rho0 = rest_density[i]
+    if params.boundary == BOUNDARY_PRESSURE:
+        gamma, grad, d_min, n_min = sample_colliders(colliders, body_q, xi, w, params.h)
+        rho += rho0 * gamma
+    dt = stats[F_DT]
+    m = mass[i]
+    delta = rho0 * rho0 / (2.0 * dt * dt * m * m * params.pc_lattice_grad2)
+    pressure[i] = wp.max(pressure[i] + delta * (rho - rho0), 0.0)
+    wp.atomic_add(stats, F_ERR_SUM, wp.max(rho - rho0, 0.0) / rho0)
+
+
+@wp.kernel
+def pcisph_pressure_accel(
+    params: FluidParams,
+    grid: wp.uint64,
+    x: wp.array[wp.vec3],
+    mass: wp.array[float],
+    flags: wp.array[wp.int32],
+    world: wp.array[wp.int32],
+    rest_density: wp.array[float],
+    pressure: wp.array[float],
+    wall_grad: wp.array[wp.vec3],
+    accel_p: wp.array[wp.vec3],
+):
+    tid = wp.tid()
+    i = wp.hash_grid_point_id(grid, tid)
+    if not is_fluid(flags, rest_density, i):
+        accel_p[i] = wp.vec3(0.0)
+        return
+    xi = x[i]
+    rho0 = rest_density[i]
+    pr_i = pressure[i] / (rho0 * rho0)
+    a = wp.vec3(0.0)
+    query = wp.hash_grid_query(grid, xi, params.h, world[i])
+    j = int(0)
+    while wp.hash_grid_query_next(query, j):
+        if j == i or not is_fluid(flags, rest_density, j):
+            continue
+        xij = xi - x[j]
+        if wp.dot(xij, xij) >= params.h * params.h:
+            continue
+        rho0_j = rest_density[j]
+        a -= mass[j] * (pr_i + pressure[j] / (rho0_j * rho0_j)) * kernel_grad(xij, params.h, params.kernel)
+    a -= WALL_PRESSURE_FACTOR * pr_i * rho0 * wall_grad[i]
+    accel_p[i] = a
+
+
+@wp.kernel
+def pcisph_check(params: FluidParams, status: wp.array[wp.int32], stats: wp.array[wp.float32]):
+    it = status[S_ITER] + 1
+    status[S_ITER] = it
+    wp.atomic_add(status, S_ITER_TOTAL, 1)
+    count = wp.max(stats[F_COUNT], 1.0)
+    err = stats[F_ERR_SUM] / count
+    stats[F_ERR_MEAN] = err
+    stats[F_ERR_SUM] = 0.0
+    go = it < params.pc_min_iter or (err > params.pc_tolerance and it < params.pc_max_iter)
+    if go and not diverged(status):
+        status[S_PC_COND] = 1
+    else:
+        status[S_PC_COND] = 0
+
+
+class PCISPHPressure:
+    """Runs the PCISPH pressure iterations of one substep (launched by :class:`SolverSPH`)."""
+
+    def __init__(self, solver):
+        self.solver = solver
+        n = max(solver.model.particle_count, 1)
+        device = solver.model.device
+        self.x_pred = wp.zeros(n, dtype=wp.vec3, device=device)
+        self.accel_p = wp.zeros(n, dtype=wp.vec3, device=device)
+
+    def solve(self, x, v, pressure, body_q):
+        s = self.solver
+        model = s.model
+        n = model.particle_count
+        wp.launch(pcisph_begin, dim=n, inputs=[s.status, pressure, self.accel_p], device=model.device)
+
+        def iteration():
+            wp.launch(pcisph_predict, dim=n, inputs=[s.stats, x, v, s.accel, self.accel_p, self.x_pred],
+                      device=model.device)
+            wp.launch(
+                pcisph_correct_pressure, dim=n,
+                inputs=[s.params, s.colliders, body_q, s.grid.id, x, self.x_pred, model.particle_mass,
+                        model.particle_flags, model.particle_world, s.rest_density, s.stats, pressure],
+                device=model.device,
+            )
+            wp.launch(
+                pcisph_pressure_accel, dim=n,
+                inputs=[s.params, s.grid.id, x, model.particle_mass, model.particle_flags, model.particle_world,
+                        s.rest_density, pressure, s.wall_grad, self.accel_p],
+                device=model.device,
+            )
+            wp.launch(pcisph_check, dim=1, inputs=[s.params, s.status, s.stats], device=model.device)
+
+        wp.capture_while(s.status_pc_cond, iteration)
+        return self.accel_p

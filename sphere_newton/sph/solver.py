@@ -1,0 +1,631 @@
+# SPDX-License-Identifier: Apache-2.0
+"""SolverSPH: the fluid particles of a Newton model, stepped by WCSPH or PCISPH."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+
+import newton
+from newton.solvers import SolverBase
+from newton.solvers.experimental.coupled import CouplingInterface
+
+from .boundary import Colliders, build_colliders, sample_colliders
+from .config import SPHConfig
+from .diagnostics import (
+    F_AMAX,
+    F_COUNT,
+    F_DT,
+    F_DT_CFL,
+    F_ERR_MEAN,
+    F_ERR_SUM_DENSITY,
+    F_REMAINING,
+    F_RHO_MAX,
+    F_TIME,
+    F_VMAX,
+    F_VMAX_LAST,
+    NO_SUBSTEP,
+    S_BAD_SUBSTEP,
+    S_COND,
+    S_DENSITY,
+    S_DT,
+    S_ITER,
+    S_ITER_TOTAL,
+    S_LOST,
+    S_NAN,
+    S_SPEED,
+    S_STEP_SUBSTEPS,
+    S_SUBSTEP,
+    STATS_SIZE,
+    STATUS_SIZE,
+    SimulationDivergedError,
+    diverged,
+    flag_divergence,
+    vec_finite,
+)
+from .kernels import KERNEL_IDS, kernel_w, lattice_sums
+from .neighbors import NeighborSearch
+from .params import (
+    ACTIVE,
+    BOUNDARY_IDS,
+    BOUNDARY_PRESSURE,
+    BOUNDARY_SIMPLE,
+    METHOD_IDS,
+    METHOD_WCSPH,
+    FluidParams,
+    is_fluid,
+)
+from .pcisph import PCISPHPressure
+from .viscosity import VISC_ARTIFICIAL, VISCOSITY_IDS, artificial_viscosity, xsph_term
+from .wcsph import tait_pressure, wcsph_forces
+
+
+@wp.kernel
+def begin_step(dt: float, status: wp.array[wp.int32], stats: wp.array[wp.float32]):
+    stats[F_REMAINING] = dt
+    status[S_STEP_SUBSTEPS] = 0
+    status[S_ITER_TOTAL] = 0
+    if dt > 0.0 and not diverged(status):
+        status[S_COND] = 1
+    else:
+        status[S_COND] = 0
+
+
+@wp.kernel
+def reduce_speed(
+    v: wp.array[wp.vec3], flags: wp.array[wp.int32], rest_density: wp.array[float], stats: wp.array[wp.float32]
+):
+    i = wp.tid()
+    if is_fluid(flags, rest_density, i):
+        wp.atomic_max(stats, F_VMAX, wp.length(v[i]))
+
+
+@wp.kernel
+def choose_dt(
+    params: FluidParams, dt_fixed: float, gravity_mag: float, status: wp.array[wp.int32], stats: wp.array[wp.float32]
+):
+    """Pick the substep: CFL ``lambda l / (c0 + v_max)`` (WCSPH) or ``lambda l / v_max`` (PCISPH), the force
+    criterion ``0.25 sqrt(l / a_max)``, ``dt_max``; then split what is left of the step evenly."""
+    vmax = stats[F_VMAX]
+    amax = wp.max(stats[F_AMAX], gravity_mag)
+    ell = params.spacing
+    dt = params.dt_max
+    if params.method == METHOD_WCSPH:
+        dt = wp.min(dt, params.cfl * ell / (params.c0 + vmax))
+    elif vmax > 0.0:
+        dt = wp.min(dt, params.cfl * ell / vmax)
+    if amax > 0.0:
+        dt = wp.min(dt, 0.25 * wp.sqrt(ell / amax))
+    stats[F_DT_CFL] = dt
+    remaining = stats[F_REMAINING]
+    if params.adaptive != 0:
+        if dt < params.dt_min:
+            flag_divergence(status, stats, S_DT, dt)
+            stats[F_DT] = 0.0
+            status[S_COND] = 0
+            return
+        n = wp.ceil(remaining / dt)
+        dt = remaining / wp.max(n, 1.0)
+        remaining = remaining - dt
+        if n <= 1.0:
+            remaining = 0.0
+    else:
+        dt = dt_fixed
+        remaining = 0.0
+    stats[F_REMAINING] = remaining
+    stats[F_DT] = dt
+    stats[F_TIME] = stats[F_TIME] + dt
+    status[S_SUBSTEP] = status[S_SUBSTEP] + 1
+    status[S_STEP_SUBSTEPS] = status[S_STEP_SUBSTEPS] + 1
+    stats[F_VMAX_LAST] = vmax
+    stats[F_VMAX] = 0.0
+    stats[F_AMAX] = 0.0
+    stats[F_RHO_MAX] = 0.0
+    stats[F_COUNT] = 0.0
+    stats[F_ERR_SUM_DENSITY] = 0.0
+    if remaining > 0.0:
+        status[S_COND] = 1
+    else:
+        status[S_COND] = 0
+
+
+@wp.kernel
+def compute_density(
+    params: FluidParams,
+    colliders: Colliders,
+    body_q: wp.array[wp.transform],
+    grid: wp.uint64,
+    x: wp.array[wp.vec3],
+    mass: wp.array[float],
+    flags: wp.array[wp.int32],
+    world: wp.array[wp.int32],
+    rest_density: wp.array[float],
+    status: wp.array[wp.int32],
+    stats: wp.array[wp.float32],
+    density: wp.array[float],
+    pressure: wp.array[float],
+    wall_grad: wp.array[wp.vec3],
+):
+    tid = wp.tid()
+    i = wp.hash_grid_point_id(grid, tid)
+    if not is_fluid(flags, rest_density, i):
+        return
+    xi = x[i]
+    w = world[i]
+    rho = mass[i] * kernel_w(0.0, params.h, params.kernel)
+    query = wp.hash_grid_query(grid, xi, params.h, w)
+    j = int(0)
+    while wp.hash_grid_query_next(query, j):
+        if j == i or not is_fluid(flags, rest_density, j):
+            continue
+        rho += mass[j] * kernel_w(wp.length(xi - x[j]), params.h, params.kernel)
+    rho0 = rest_density[i]
+    grad = wp.vec3(0.0)
+    if params.boundary == BOUNDARY_PRESSURE:
+        gamma, g, d_min, n_min = sample_colliders(colliders, body_q, xi, w, params.h)
+        rho += rho0 * gamma
+        grad = g
+    density[i] = rho
+    wall_grad[i] = grad
+    if params.method == METHOD_WCSPH:
+        pressure[i] = tait_pressure(rho, rho0, params)
+    ratio = rho / rho0
+    wp.atomic_max(stats, F_RHO_MAX, ratio)
+    wp.atomic_add(stats, F_COUNT, 1.0)
+    wp.atomic_add(stats, F_ERR_SUM_DENSITY, wp.abs(ratio - 1.0))
+    if not wp.isfinite(rho):
+        flag_divergence(status, stats, S_NAN, rho)
+    elif ratio > params.max_density_ratio:
+        flag_divergence(status, stats, S_DENSITY, ratio)
+
+
+@wp.kernel
+def nonpressure_forces(
+    params: FluidParams,
+    grid: wp.uint64,
+    x: wp.array[wp.vec3],
+    v: wp.array[wp.vec3],
+    mass: wp.array[float],
+    flags: wp.array[wp.int32],
+    world: wp.array[wp.int32],
+    rest_density: wp.array[float],
+    density: wp.array[float],
+    gravity: wp.array[wp.vec3],
+    stats: wp.array[wp.float32],
+    accel: wp.array[wp.vec3],
+):
+    """Gravity and artificial viscosity (the PCISPH non-pressure acceleration)."""
+    tid = wp.tid()
+    i = wp.hash_grid_point_id(grid, tid)
+    if not is_fluid(flags, rest_density, i):
+        accel[i] = wp.vec3(0.0)
+        return
+    w = world[i]
+    a = gravity[wp.max(w, 0)]
+    if params.viscosity == VISC_ARTIFICIAL:
+        xi = x[i]
+        vi = v[i]
+        rho_i = density[i]
+        query = wp.hash_grid_query(grid, xi, params.h, w)
+        j = int(0)
+        while wp.hash_grid_query_next(query, j):
+            if j == i or not is_fluid(flags, rest_density, j):
+                continue
+            xij = xi - x[j]
+            if wp.dot(xij, xij) >= params.h * params.h:
+                continue
+            a += artificial_viscosity_pair(params, xij, vi - v[j], rho_i, density[j], mass[j])
+    accel[i] = a
+    wp.atomic_max(stats, F_AMAX, wp.length(a))
+
+
+@wp.func
+def artificial_viscosity_pair(
+    params: FluidParams, xij: wp.vec3, vij: wp.vec3, rho_i: float, rho_j: float, m_j: float
+) -> wp.vec3:
+    return artificial_viscosity(xij, vij, rho_i, rho_j, m_j, params.h, params.spacing, params.alpha, params.c0,
+                                params.kernel)
+
+
+@wp.kernel
+def advance_velocity(
+    flags: wp.array[wp.int32],
+    rest_density: wp.array[float],
+    stats: wp.array[wp.float32],
+    accel: wp.array[wp.vec3],
+    accel_p: wp.array[wp.vec3],
+    v: wp.array[wp.vec3],
+    v_new: wp.array[wp.vec3],
+):
+    i = wp.tid()
+    if is_fluid(flags, rest_density, i):
+        v_new[i] = v[i] + stats[F_DT] * (accel[i] + accel_p[i])
+    else:
+        v_new[i] = v[i]
+
+
+@wp.kernel
+def xsph_smooth(
+    params: FluidParams,
+    grid: wp.uint64,
+    x: wp.array[wp.vec3],
+    v: wp.array[wp.vec3],
+    mass: wp.array[float],
+    flags: wp.array[wp.int32],
+    world: wp.array[wp.int32],
+    rest_density: wp.array[float],
+    density: wp.array[float],
+    v_out: wp.array[wp.vec3],
+):
+    tid = wp.tid()
+    i = wp.hash_grid_point_id(grid, tid)
+    vi = v[i]
+    if not is_fluid(flags, rest_density, i):
+        v_out[i] = vi
+        return
+    xi = x[i]
+    rho_i = density[i]
+    dv = wp.vec3(0.0)
+    query = wp.hash_grid_query(grid, xi, params.h, world[i])
+    j = int(0)
+    while wp.hash_grid_query_next(query, j):
+        if j == i or not is_fluid(flags, rest_density, j):
+            continue
+        dv += xsph_term(wp.length(xi - x[j]), vi - v[j], rho_i, density[j], mass[j], params.h, params.kernel)
+    v_out[i] = vi + params.xsph_eps * dv
+
+
+@wp.kernel
+def advance_position(
+    params: FluidParams,
+    colliders: Colliders,
+    body_q: wp.array[wp.transform],
+    rest_density: wp.array[float],
+    world: wp.array[wp.int32],
+    v_new: wp.array[wp.vec3],
+    status: wp.array[wp.int32],
+    stats: wp.array[wp.float32],
+    flags: wp.array[wp.int32],
+    x: wp.array[wp.vec3],
+    v: wp.array[wp.vec3],
+):
+    """Move the particles, keep them out of colliders, count the ones that leave the domain, and flag
+    NaNs and speed blow-ups (a flagged substep writes nothing, so the state never holds NaNs)."""
+    i = wp.tid()
+    if not is_fluid(flags, rest_density, i) or diverged(status):
+        return
+    vi = v_new[i]
+    xi = x[i] + stats[F_DT] * vi
+    if not (vec_finite(xi) and vec_finite(vi)):
+        flag_divergence(status, stats, S_NAN, 0.0)
+        return
+    speed = wp.length(vi)
+    if speed > params.max_speed:
+        flag_divergence(status, stats, S_SPEED, speed)
+        return
+    gamma, grad, d_min, n = sample_colliders(colliders, body_q, xi, world[i], params.h)
+    if params.boundary == BOUNDARY_SIMPLE:
+        r = 0.5 * params.spacing
+        if d_min < r:
+            xi += n * (r - d_min)
+            vn = wp.dot(vi, n)
+            if vn < 0.0:
+                vt = vi - vn * n
+                vi = vt * wp.sqrt(1.0 - params.absorption) - params.restitution * vn * n
+    else:
+        r = 0.25 * params.spacing
+        if d_min < r:
+            xi += n * (r - d_min)
+            vn = wp.dot(vi, n)
+            if vn < 0.0:
+                vi -= vn * n
+    x[i] = xi
+    v[i] = vi
+    if params.has_domain != 0:
+        lo = params.domain_lower
+        hi = params.domain_upper
+        if xi[0] < lo[0] or xi[1] < lo[1] or xi[2] < lo[2] or xi[0] > hi[0] or xi[1] > hi[1] or xi[2] > hi[2]:
+            flags[i] = flags[i] & ~ACTIVE
+            wp.atomic_add(status, S_LOST, 1)
+
+
+class SolverSPH(SolverBase, CouplingInterface):
+    """Smoothed-particle hydrodynamics for the fluid particles of a Newton :class:`~newton.Model`.
+
+    Fluid particles are those with ``sph:rest_density > 0`` and ``ParticleFlags.ACTIVE``; other particles
+    (cloth, proxies) are left to their own solvers. Register the attributes with
+    :meth:`register_custom_attributes` before building, e.g. through
+    :func:`sphere_newton.scene.add_fluid_block`. Colliders are the model's shapes with
+    ``ShapeFlags.COLLIDE_PARTICLES``; ``sph:container = 1`` on a box or sphere keeps the fluid inside it.
+
+    ``step(state_in, state_out, control, contacts, dt)`` advances exactly ``dt``: with
+    ``config.adaptive_dt`` it takes as many CFL-limited substeps as needed (a device-side loop, so the step
+    can be captured in a CUDA graph), otherwise one substep of ``dt``.
+
+    Args:
+        model: The Newton model.
+        config: Solver parameters (:class:`SPHConfig`); keyword overrides are applied on top of it.
+    """
+
+    def __init__(self, model: newton.Model, config: SPHConfig | None = None, **overrides):
+        super().__init__(model)
+        config = config or SPHConfig()
+        if overrides:
+            config = config.replace(**overrides)
+        self.config = config
+        device = model.device
+        sph = getattr(model, "sph", None)
+        if sph is None or getattr(sph, "rest_density", None) is None:
+            raise ValueError(
+                "model has no 'sph:rest_density' attribute; call SolverSPH.register_custom_attributes(builder) "
+                "(or sphere_newton.scene.add_fluid_block) before builder.finalize()"
+            )
+        self.rest_density = sph.rest_density
+        n = model.particle_count
+        rest = self.rest_density.numpy() if n else np.zeros(0)
+        fluid = rest > 0.0
+        self.fluid_count = int(fluid.sum())
+        if self.fluid_count == 0:
+            raise ValueError("model has no fluid particles (sph:rest_density > 0)")
+
+        # resolution
+        h = config.support_radius
+        if h is None:
+            support = sph.support_radius.numpy()[fluid]
+            h = float(support.max())
+            if h <= 0.0:
+                raise ValueError("SPHConfig.support_radius is None and the model's sph:support_radius is not set")
+        self.support_radius = h
+        self.spacing = 0.5 * h
+        kernel_id = KERNEL_IDS[config.kernel]
+        _, grad2 = lattice_sums(self.spacing, h, config.kernel)
+
+        # speed of sound: 10 x the free-fall speed over the fluid's height (plus the drop to the domain floor)
+        gravity = model.gravity.numpy()[0] if model.gravity is not None else np.zeros(3)
+        gmag = float(np.linalg.norm(gravity))
+        self.gravity_magnitude = gmag
+        x = model.particle_q.numpy()[fluid]
+        self.colliders: Colliders = build_colliders(model, config.kernel)
+        lower, upper = config.domain_lower, config.domain_upper
+        if lower is None:
+            lower, upper = self._container_domain(model, h)
+        self.domain = None if lower is None else (tuple(lower), tuple(upper))
+        if config.speed_of_sound is not None:
+            c0 = config.speed_of_sound
+        else:
+            if gmag <= 0.0:
+                raise ValueError("SPHConfig.speed_of_sound must be given when the model has no gravity")
+            up = -gravity / gmag
+            heights = x @ up
+            bottom = heights.min()
+            if self.domain is not None:
+                corners = np.array(np.meshgrid(*zip(self.domain[0], self.domain[1]))).T.reshape(-1, 3)
+                bottom = min(bottom, float((corners @ up).min()))
+            fall = max(float(heights.max() - bottom), self.spacing)
+            c0 = 10.0 * math.sqrt(2.0 * gmag * fall)
+        self.speed_of_sound = c0
+
+        p = FluidParams()
+        p.method = METHOD_IDS[config.method]
+        p.kernel = kernel_id
+        p.h = h
+        p.spacing = self.spacing
+        p.c0 = c0
+        p.tait_gamma = config.tait_exponent
+        p.viscosity = VISCOSITY_IDS[config.viscosity]
+        p.alpha = config.viscosity_alpha
+        p.xsph_eps = config.xsph_epsilon
+        p.boundary = BOUNDARY_IDS[config.boundary]
+        p.restitution = config.restitution
+        p.absorption = config.energy_absorption
+        p.cfl = config.cfl
+        p.dt_min = config.dt_min
+        p.dt_max = config.dt_max
+        p.adaptive = 1 if config.adaptive_dt else 0
+        p.max_density_ratio = config.max_density_ratio
+        p.max_speed = config.max_speed if config.max_speed is not None else c0
+        p.has_domain = 0 if self.domain is None else 1
+        p.domain_lower = wp.vec3(*(self.domain[0] if self.domain else (0.0, 0.0, 0.0)))
+        p.domain_upper = wp.vec3(*(self.domain[1] if self.domain else (0.0, 0.0, 0.0)))
+        p.pc_tolerance = config.pcisph_tolerance
+        p.pc_min_iter = config.pcisph_min_iterations
+        p.pc_max_iter = config.pcisph_max_iterations
+        p.pc_lattice_grad2 = grad2
+        self.params = p
+
+        m = max(n, 1)
+        self.neighbors = NeighborSearch(model, h)
+        self.grid = self.neighbors.grid
+        self.accel = wp.zeros(m, dtype=wp.vec3, device=device)
+        self.accel_p = wp.zeros(m, dtype=wp.vec3, device=device)
+        self.v_new = wp.zeros(m, dtype=wp.vec3, device=device)
+        self.v_smooth = wp.zeros(m, dtype=wp.vec3, device=device) if config.viscosity == "xsph" else None
+        self.wall_grad = wp.zeros(m, dtype=wp.vec3, device=device)
+        status = np.zeros(STATUS_SIZE, np.int32)
+        status[S_BAD_SUBSTEP] = NO_SUBSTEP
+        self.status = wp.array(status, dtype=wp.int32, device=device)
+        self.stats = wp.zeros(STATS_SIZE, dtype=wp.float32, device=device)
+        self.status_cond = self.status[S_COND : S_COND + 1]
+        self.status_pc_cond = self.status[1:2]
+        self.pressure_solver = PCISPHPressure(self) if config.method == "pcisph" else None
+        self._steps = 0
+
+    # ------------------------------------------------------------------ Newton API
+    @classmethod
+    def register_custom_attributes(cls, builder: newton.ModelBuilder) -> None:
+        """Declare the ``sph`` namespace: per-particle ``rest_density`` [kg/m^3] (0 = not a fluid particle) and
+        ``support_radius`` [m] on the model, ``density`` and ``pressure`` [Pa] on the state, and the per-shape
+        ``container`` flag (1 = the fluid lives inside this shape)."""
+        if builder.has_custom_attribute("sph:rest_density"):
+            return
+        A = newton.ModelBuilder.CustomAttribute
+        F = newton.Model.AttributeFrequency
+        M = newton.Model.AttributeAssignment
+        for name, default in (("rest_density", 0.0), ("support_radius", 0.0)):
+            builder.add_custom_attribute(
+                A(name=name, frequency=F.PARTICLE, assignment=M.MODEL, dtype=wp.float32, default=default,
+                  namespace="sph")
+            )
+        for name in ("density", "pressure"):
+            builder.add_custom_attribute(
+                A(name=name, frequency=F.PARTICLE, assignment=M.STATE, dtype=wp.float32, default=0.0, namespace="sph")
+            )
+        builder.add_custom_attribute(
+            A(name="container", frequency=F.SHAPE, assignment=M.MODEL, dtype=wp.int32, default=0, namespace="sph")
+        )
+
+    def step(
+        self,
+        state_in: newton.State,
+        state_out: newton.State,
+        control: newton.Control | None,
+        contacts: newton.Contacts | None,
+        dt: float,
+        **kwargs,
+    ) -> None:
+        """Advance the fluid by ``dt`` seconds from ``state_in`` into ``state_out``."""
+        model = self.model
+        device = model.device
+        if state_out is not state_in:
+            wp.copy(state_out.particle_q, state_in.particle_q)
+            wp.copy(state_out.particle_qd, state_in.particle_qd)
+        body_q = state_in.body_q if state_in.body_q is not None else wp.zeros(1, dtype=wp.transform, device=device)
+        wp.launch(begin_step, dim=1, inputs=[float(dt), self.status, self.stats], device=device)
+        wp.capture_while(self.status_cond, self._substep, state=state_out, body_q=body_q, dt=float(dt))
+        self._steps += 1
+        if not device.is_capturing and self._steps % self.config.check_interval == 0:
+            self.raise_if_diverged()
+
+    def _substep(self, state: newton.State, body_q: wp.array, dt: float) -> None:
+        model = self.model
+        device = model.device
+        n = model.particle_count
+        x, v = state.particle_q, state.particle_qd
+        density, pressure = state.sph.density, state.sph.pressure
+        p, c = self.params, self.colliders
+        flags, world, mass = model.particle_flags, model.particle_world, model.particle_mass
+        wp.launch(reduce_speed, dim=n, inputs=[v, flags, self.rest_density, self.stats], device=device)
+        wp.launch(choose_dt, dim=1, inputs=[p, dt, self.gravity_magnitude, self.status, self.stats], device=device)
+        self.neighbors.build(x)
+        grid = self.grid.id
+        wp.launch(
+            compute_density, dim=n,
+            inputs=[p, c, body_q, grid, x, mass, flags, world, self.rest_density, self.status, self.stats, density,
+                    pressure, self.wall_grad],
+            device=device,
+        )
+        if self.config.method == "wcsph":
+            wp.launch(
+                wcsph_forces, dim=n,
+                inputs=[p, grid, x, v, mass, flags, world, self.rest_density, density, pressure, self.wall_grad,
+                        model.gravity, self.stats, self.accel],
+                device=device,
+            )
+            accel_p = self.accel_p
+        else:
+            wp.launch(
+                nonpressure_forces, dim=n,
+                inputs=[p, grid, x, v, mass, flags, world, self.rest_density, density, model.gravity, self.stats,
+                        self.accel],
+                device=device,
+            )
+            accel_p = self.pressure_solver.solve(x, v, pressure, body_q)
+        wp.launch(advance_velocity, dim=n, inputs=[flags, self.rest_density, self.stats, self.accel, accel_p, v,
+                                                   self.v_new], device=device)
+        v_move = self.v_new
+        if self.v_smooth is not None:
+            wp.launch(xsph_smooth, dim=n,
+                      inputs=[p, grid, x, self.v_new, mass, flags, world, self.rest_density, density, self.v_smooth],
+                      device=device)
+            v_move = self.v_smooth
+        wp.launch(
+            advance_position, dim=n,
+            inputs=[p, c, body_q, self.rest_density, world, v_move, self.status, self.stats, flags, x, v],
+            device=device,
+        )
+
+    # ------------------------------------------------------------------ diagnostics
+    def diagnostics(self) -> dict:
+        """Host copy of the solver's counters (synchronises the device)."""
+        status = self.status.numpy()
+        stats = self.stats.numpy()
+        count = max(float(stats[F_COUNT]), 1.0)
+        return {
+            "substeps": int(status[S_STEP_SUBSTEPS]),
+            "substeps_total": int(status[S_SUBSTEP]),
+            "iterations": int(status[S_ITER]),
+            "iterations_step": int(status[S_ITER_TOTAL]),
+            "dt": float(stats[F_DT]),
+            "dt_cfl": float(stats[F_DT_CFL]),
+            "sim_time": float(stats[F_TIME]),
+            "max_speed": float(stats[F_VMAX_LAST]),
+            "max_density_ratio": float(stats[F_RHO_MAX]),
+            "density_error_mean": float(stats[F_ERR_SUM_DENSITY]) / count,
+            "pressure_solver_error": float(stats[F_ERR_MEAN]),
+            "particles_lost": int(status[S_LOST]),
+            "fluid_particles": int(count),
+        }
+
+    @property
+    def particles_lost(self) -> int:
+        """Fluid particles that left the domain so far (deactivated, never silently dropped)."""
+        return int(self.status.numpy()[S_LOST])
+
+    def raise_if_diverged(self) -> None:
+        """Raise :class:`SimulationDivergedError` if any substep so far blew up."""
+        status = self.status.numpy()
+        causes = []
+        if status[S_NAN]:
+            causes.append("non-finite position or velocity (NaN/inf)")
+        if status[S_DENSITY]:
+            causes.append(f"density above {self.config.max_density_ratio} x rest density")
+        if status[S_SPEED]:
+            causes.append(f"speed above the limit {self.params.max_speed:.3g} m/s")
+        if status[S_DT]:
+            causes.append(f"CFL time step below dt_min = {self.config.dt_min:g} s")
+        if causes:
+            value = float(self.stats.numpy()[7])
+            raise SimulationDivergedError(int(status[S_BAD_SUBSTEP]), "; ".join(causes), f"offending value {value:.4g}")
+
+    def _container_domain(self, model: newton.Model, margin: float):
+        """Union of the container shapes' bounding boxes, grown by ``margin`` (None if there are none)."""
+        sph = model.sph
+        if model.shape_count == 0 or getattr(sph, "container", None) is None:
+            return None, None
+        cont = sph.container.numpy()
+        types = model.shape_type.numpy()
+        xf = model.shape_transform.numpy()
+        scale = model.shape_scale.numpy()
+        body = model.shape_body.numpy()
+        lo = np.full(3, np.inf)
+        hi = np.full(3, -np.inf)
+        for s in np.nonzero(cont)[0]:
+            if body[s] >= 0:
+                return None, None
+            if types[s] == int(newton.GeoType.BOX):
+                he = scale[s]
+                q = xf[s][3:]
+                rot = _quat_to_matrix(q)
+                ext = np.abs(rot) @ he
+            elif types[s] == int(newton.GeoType.SPHERE):
+                ext = np.full(3, scale[s][0])
+            else:
+                return None, None
+            lo = np.minimum(lo, xf[s][:3] - ext - margin)
+            hi = np.maximum(hi, xf[s][:3] + ext + margin)
+        if not np.all(np.isfinite(lo)):
+            return None, None
+        return tuple(float(a) for a in lo), tuple(float(b) for b in hi)
+
+
+def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    x, y, z, w = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )

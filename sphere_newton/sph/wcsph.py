@@ -1,0 +1,73 @@
+# SPDX-License-Identifier: Apache-2.0
+"""WCSPH: Tait equation of state and the symmetric pressure force (Becker and Teschner 2007).
+
+``p = rho0 c0^2 / gamma ((rho / rho0)^gamma - 1)``, with the density clamped at ``rho0`` from below so a
+free surface carries no tension. The pressure acceleration is
+``-sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W_ij``; walls add the mirrored term (see boundary.py).
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from .diagnostics import F_AMAX
+from .kernels import kernel_grad
+from .params import WALL_PRESSURE_FACTOR, FluidParams, is_fluid
+from .viscosity import VISC_ARTIFICIAL, artificial_viscosity
+
+
+@wp.func
+def tait_pressure(rho: float, rho0: float, p: FluidParams) -> float:
+    ratio = wp.max(rho / rho0, 1.0)
+    return rho0 * p.c0 * p.c0 / p.tait_gamma * (wp.pow(ratio, p.tait_gamma) - 1.0)
+
+
+@wp.kernel
+def wcsph_forces(
+    params: FluidParams,
+    grid: wp.uint64,
+    x: wp.array[wp.vec3],
+    v: wp.array[wp.vec3],
+    mass: wp.array[float],
+    flags: wp.array[wp.int32],
+    world: wp.array[wp.int32],
+    rest_density: wp.array[float],
+    density: wp.array[float],
+    pressure: wp.array[float],
+    wall_grad: wp.array[wp.vec3],
+    gravity: wp.array[wp.vec3],
+    stats: wp.array[wp.float32],
+    accel: wp.array[wp.vec3],
+):
+    tid = wp.tid()
+    i = wp.hash_grid_point_id(grid, tid)
+    if not is_fluid(flags, rest_density, i):
+        accel[i] = wp.vec3(0.0)
+        return
+    xi = x[i]
+    vi = v[i]
+    rho_i = density[i]
+    pi = pressure[i]
+    rho0 = rest_density[i]
+    w = world[i]
+    pr_i = pi / (rho_i * rho_i)
+    a = gravity[wp.max(w, 0)]
+    query = wp.hash_grid_query(grid, xi, params.h, w)
+    j = int(0)
+    while wp.hash_grid_query_next(query, j):
+        if j == i or not is_fluid(flags, rest_density, j):
+            continue
+        xij = xi - x[j]
+        if wp.dot(xij, xij) >= params.h * params.h:
+            continue
+        rho_j = density[j]
+        grad = kernel_grad(xij, params.h, params.kernel)
+        a -= mass[j] * (pr_i + pressure[j] / (rho_j * rho_j)) * grad
+        if params.viscosity == VISC_ARTIFICIAL:
+            a += artificial_viscosity(
+                xij, vi - v[j], rho_i, rho_j, mass[j], params.h, params.spacing, params.alpha, params.c0,
+                params.kernel,
+            )
+    a -= WALL_PRESSURE_FACTOR * pr_i * rho0 * wall_grad[i]
+    accel[i] = a
+    wp.atomic_max(stats, F_AMAX, wp.length(a))
