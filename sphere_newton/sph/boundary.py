@@ -12,7 +12,10 @@ the density ``rho0 * gamma`` with ``gamma`` the part of its kernel support beyon
 container), and the pressure force ``-p_i/rho_i^2 rho0 grad gamma``, the exact gradient of that density
 term (so walls conserve energy). The wall distance is shifted (:func:`~sphere_newton.sph.kernels.wall_offset`)
 so a lattice resting on a wall is at rest density, and stretched about the first particle layer
-(:func:`~sphere_newton.sph.kernels.wall_stretch`) so the wall pushes as hard as the mirrored fluid would. Other shapes are treated as their tangent plane at the nearest point.
+(:func:`~sphere_newton.sph.kernels.wall_stretch`) so the wall pushes as hard as the mirrored fluid would. Walls also carry the hydrostatic part of the wall
+pressure, ``p_wall(y) = p_i + rho_i g . (y - x_i)`` (Adami et al. 2012): the force ``-(rho0/rho_i) M_wall g``
+with ``M_wall`` the wall's share of the gradient normalisation (:func:`wall_moment_table`), weighted by
+``min(1, p_i / (rho_i |g| h))`` so it acts only where the fluid carries pressure. Other shapes are treated as their tangent plane at the nearest point.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ import warp as wp
 import newton
 from newton.geometry import sdf_box, sdf_capsule, sdf_mesh, sdf_sphere
 
-from .kernels import WALL_TABLE_NODES, wall_fraction_table, wall_offset, wall_stretch
+from .kernels import WALL_TABLE_NODES, wall_fraction_table, wall_moment_table, wall_offset, wall_stretch
 
 GEO_PLANE = wp.constant(int(newton.GeoType.PLANE))
 GEO_SPHERE = wp.constant(int(newton.GeoType.SPHERE))
@@ -51,6 +54,8 @@ class Colliders:
     wall_table: wp.array[wp.vec4]  # C, dC/da, dC/db, dC/dc on WALL_TABLE_NODES^3 nodes over [-1, 1]^3
     wall_stretch: float  # beta of kernels.wall_stretch
     wall_shift: float  # table coordinate q* = beta d / h + shift
+    wall_offset: float  # kernels.wall_offset
+    wall_moment: wp.array[wp.vec2]  # kernels.wall_moment_table
 
 
 @wp.func
@@ -76,6 +81,26 @@ def wall_fraction(table: wp.array[wp.vec4], a: float, b: float, c: float) -> wp.
                 wc = wp.where(dc == 0, 1.0 - tc, tc)
                 out += table[((ia + da) * n + ib + db) * n + ic + dc] * (wa * wb * wc)
     return out
+
+
+@wp.func
+def wall_moment(table: wp.array[wp.vec2], q: float) -> wp.vec2:
+    """Linear interpolation of (a_n, a_t) of :func:`~sphere_newton.sph.kernels.wall_moment_table`."""
+    f = (wp.clamp(q, -1.0, 1.0) + 1.0) * 0.5 * float(WALL_TABLE_NODES - 1)
+    k = wp.min(int(f), WALL_TABLE_NODES - 2)
+    t = f - float(k)
+    return table[k] * (1.0 - t) + table[k + 1] * t
+
+
+@wp.func
+def wall_support(c: Colliders, n: wp.vec3, d: float, h: float, g: wp.vec3) -> wp.vec3:
+    """``M_wall g`` for one wall: the hydrostatic pressure gradient the wall's part of the kernel carries."""
+    q = d / h + c.wall_offset
+    if q >= 1.0:
+        return wp.vec3(0.0)
+    a = wall_moment(c.wall_moment, q)
+    gn = wp.dot(n, g) * n
+    return a[0] * gn + a[1] * (g - gn)
 
 
 @wp.func
@@ -106,8 +131,8 @@ def shape_world_transform(c: Colliders, k: int, body_q: wp.array[wp.transform]) 
 
 @wp.func
 def box_container_terms(
-    c: Colliders, rot: wp.quat, sc: wp.vec3, p: wp.vec3, h: float
-) -> tuple[float, wp.vec3, float, wp.vec3]:
+    c: Colliders, rot: wp.quat, sc: wp.vec3, p: wp.vec3, h: float, g: wp.vec3
+) -> tuple[float, wp.vec3, float, wp.vec3, wp.vec3]:
     """Wall terms inside a box container (local point p, half extents sc): the nearer face on each axis,
     with edges and corners exact from the 3D table. Returns (gamma, grad gamma, d_min, normal at d_min)."""
     sx = wp.where(p[0] >= 0.0, 1.0, -1.0)
@@ -135,13 +160,16 @@ def box_container_terms(
         gamma = 1.0 - f[0]
         # gamma = 1 - C(q) and d(dist_k)/dp_k = -sign_k
         grad = wp.quat_rotate(rot, wp.vec3(sx * f[1], sy * f[2], sz * f[3]) * (beta / h))
-    return gamma, grad, d_min, wp.quat_rotate(rot, nl)
+    support = wall_support(c, wp.quat_rotate(rot, wp.vec3(-sx, 0.0, 0.0)), dx, h, g)
+    support += wall_support(c, wp.quat_rotate(rot, wp.vec3(0.0, -sy, 0.0)), dy, h, g)
+    support += wall_support(c, wp.quat_rotate(rot, wp.vec3(0.0, 0.0, -sz)), dz, h, g)
+    return gamma, grad, d_min, wp.quat_rotate(rot, nl), support
 
 
 @wp.func
 def shape_terms(
-    c: Colliders, k: int, rot: wp.quat, p: wp.vec3, h: float
-) -> tuple[float, wp.vec3, float, wp.vec3]:
+    c: Colliders, k: int, rot: wp.quat, p: wp.vec3, h: float, g: wp.vec3
+) -> tuple[float, wp.vec3, float, wp.vec3, wp.vec3]:
     """Wall terms of any other shape: its signed distance and normal, the wall as the tangent plane."""
     geo = c.geo_type[k]
     sc = c.scale[k]
@@ -180,22 +208,23 @@ def shape_terms(
         f = wall_fraction(c.wall_table, q, 1.0, 1.0)
         gamma = 1.0 - f[0]
         grad = -n * (f[1] * c.wall_stretch / h)
-    return gamma, grad, d, n
+    return gamma, grad, d, n, wall_support(c, n, d, h, g)
 
 
 @wp.func
 def sample_colliders(
-    c: Colliders, body_q: wp.array[wp.transform], x: wp.vec3, world: int, h: float
-) -> tuple[float, wp.vec3, float, wp.vec3]:
-    """Boundary terms at point x of a particle in ``world``.
+    c: Colliders, body_q: wp.array[wp.transform], x: wp.vec3, world: int, h: float, g: wp.vec3
+) -> tuple[float, wp.vec3, float, wp.vec3, wp.vec3]:
+    """Boundary terms at point x of a particle in ``world`` under gravity ``g``.
 
     Returns (gamma sum, gradient of the gamma sum [1/m], smallest distance d_min [m], wall normal at d_min
-    pointing into the fluid).
+    pointing into the fluid, wall support ``sum M_wall g`` [m/s^2]).
     """
     gamma = float(0.0)
     grad = wp.vec3(0.0)
     d_min = float(FAR)
     n_min = wp.vec3(0.0, 0.0, 1.0)
+    support = wp.vec3(0.0)
     for k in range(c.count):
         w = c.world[k]
         if w >= 0 and w != world:
@@ -203,20 +232,22 @@ def sample_colliders(
         X = shape_world_transform(c, k, body_q)
         p = wp.transform_point(wp.transform_inverse(X), x)
         rot = wp.transform_get_rotation(X)
-        g = float(0.0)
+        gs = float(0.0)
         gv = wp.vec3(0.0)
         d = float(0.0)
         n = wp.vec3(0.0)
+        sup = wp.vec3(0.0)
         if c.container[k] != 0 and c.geo_type[k] == GEO_BOX:
-            g, gv, d, n = box_container_terms(c, rot, c.scale[k], p, h)
+            gs, gv, d, n, sup = box_container_terms(c, rot, c.scale[k], p, h, g)
         else:
-            g, gv, d, n = shape_terms(c, k, rot, p, h)
-        gamma += g
+            gs, gv, d, n, sup = shape_terms(c, k, rot, p, h, g)
+        gamma += gs
         grad += gv
+        support += sup
         if d < d_min:
             d_min = d
             n_min = n
-    return gamma, grad, d_min, n_min
+    return gamma, grad, d_min, n_min, support
 
 
 def build_colliders(model: newton.Model, kernel: str) -> Colliders:
@@ -262,15 +293,17 @@ def build_colliders(model: newton.Model, kernel: str) -> Colliders:
     c.wall_table = wp.array(table[0].reshape(-1, 4).astype(np.float32), dtype=wp.vec4, device=device)
     c.wall_stretch = table[2]
     c.wall_shift = 0.25 * (1.0 - table[2]) + table[1]
+    c.wall_offset = table[1]
+    c.wall_moment = wp.array(table[3].astype(np.float32), dtype=wp.vec2, device=device)
     return c
 
 
-_WALL_TABLES: dict[str, tuple[np.ndarray, float, float]] = {}
+_WALL_TABLES: dict[str, tuple[np.ndarray, float, float, np.ndarray]] = {}
 
 
-def _wall_table(kernel: str) -> tuple[np.ndarray, float, float]:
+def _wall_table(kernel: str) -> tuple[np.ndarray, float, float, np.ndarray]:
     if kernel not in _WALL_TABLES:
         table = wall_fraction_table(kernel)
         offset = wall_offset(kernel, table)
-        _WALL_TABLES[kernel] = (table, offset, wall_stretch(kernel, table, offset))
+        _WALL_TABLES[kernel] = (table, offset, wall_stretch(kernel, table, offset), wall_moment_table(kernel))
     return _WALL_TABLES[kernel]

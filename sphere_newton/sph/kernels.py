@@ -135,6 +135,28 @@ def wall_fraction_table(kind: str, nodes: int = WALL_TABLE_NODES, cells: int = 1
     return table
 
 
+def wall_moment_table(kind: str, nodes: int = WALL_TABLE_NODES, cells: int = 200) -> np.ndarray:
+    """Second moments of the kernel gradient over the half-space beyond a wall at distance q (h = 1).
+
+    ``M(q) = integral over {y . n < -q} of (y y^T / |y|) |W'(|y|)| dy = a_n n n^T + a_t (I - n n^T)`` is the
+    part of the SPH gradient normalisation (the identity in the bulk) that the wall takes away. Returns
+    shape ``(nodes, 2)``: a_n and a_t for q in ``linspace(-1, 1, nodes)``.
+    """
+    edges = np.linspace(-1.0, 1.0, cells + 1)
+    c = 0.5 * (edges[1:] + edges[:-1])
+    dv = (2.0 / cells) ** 3
+    x, y, z = np.meshgrid(c, c, c, indexing="ij")
+    r = np.sqrt(x * x + y * y + z * z)
+    dw = np.abs(kernel_dw_np(r, 1.0, kind)) * dv / np.where(r > 0.0, r, 1.0)
+    zz = (z * z * dw).sum(axis=(0, 1))  # per z slice
+    xx = (x * x * dw).sum(axis=(0, 1))
+    out = np.zeros((nodes, 2))
+    for k, q in enumerate(np.linspace(-1.0, 1.0, nodes)):
+        m = c < -q
+        out[k] = zz[m].sum(), xx[m].sum()
+    return out
+
+
 def wall_offset(kind: str, table: np.ndarray | None = None) -> float:
     """Shift (in units of h) added to wall distances so a lattice resting on a wall is at rest density.
 

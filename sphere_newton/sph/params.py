@@ -58,3 +58,14 @@ def is_fluid(flags: wp.array[wp.int32], rest_density: wp.array[float], i: int) -
 @wp.func
 def self_density(m: float, p: FluidParams) -> float:
     return m * kernel_w(0.0, p.h, p.kernel)
+
+
+@wp.func
+def wall_support_accel(pressure: float, rho: float, rho0: float, support: wp.vec3, g: wp.vec3, h: float) -> wp.vec3:
+    """Hydrostatic wall-pressure acceleration ``-(rho0/rho) M_wall g``, weighted by how much pressure the
+    particle carries (none in a splash, all below one support radius of depth)."""
+    gmag = wp.length(g)
+    if gmag <= 0.0:
+        return wp.vec3(0.0)
+    weight = wp.clamp(pressure / (rho * gmag * h), 0.0, 1.0)
+    return -(weight * rho0 / rho) * support

@@ -21,7 +21,7 @@ import warp as wp
 from .boundary import Colliders, sample_colliders
 from .diagnostics import F_COUNT, F_DT, F_ERR_MEAN, F_ERR_SUM, S_ITER, S_ITER_TOTAL, S_PC_COND, diverged
 from .kernels import kernel_grad, kernel_w
-from .params import BOUNDARY_PRESSURE, WALL_PRESSURE_FACTOR, FluidParams, is_fluid
+from .params import BOUNDARY_PRESSURE, WALL_PRESSURE_FACTOR, FluidParams, is_fluid, wall_support_accel
 
 
 @wp.kernel
@@ -80,7 +80,7 @@ def pcisph_correct_pressure(
         rho += mass[j] * kernel_w(wp.length(xi - x_pred[j]), params.h, params.kernel)
     rho0 = rest_density[i]
     if params.boundary == BOUNDARY_PRESSURE:
-        gamma, grad, d_min, n_min = sample_colliders(colliders, body_q, xi, w, params.h)
+        gamma, grad, d_min, n_min, sup = sample_colliders(colliders, body_q, xi, w, params.h, wp.vec3(0.0))
         rho += rho0 * gamma
     dt = stats[F_DT]
     m = mass[i]
@@ -100,6 +100,8 @@ def pcisph_pressure_accel(
     rest_density: wp.array[float],
     pressure: wp.array[float],
     wall_grad: wp.array[wp.vec3],
+    wall_support: wp.array[wp.vec3],
+    gravity: wp.array[wp.vec3],
     accel_p: wp.array[wp.vec3],
 ):
     tid = wp.tid()
@@ -122,6 +124,7 @@ def pcisph_pressure_accel(
         rho0_j = rest_density[j]
         a -= mass[j] * (pr_i + pressure[j] / (rho0_j * rho0_j)) * kernel_grad(xij, params.h, params.kernel)
     a -= WALL_PRESSURE_FACTOR * pr_i * rho0 * wall_grad[i]
+    a += wall_support_accel(pressure[i], rho0, rho0, wall_support[i], gravity[wp.max(world[i], 0)], params.h)
     accel_p[i] = a
 
 
@@ -169,7 +172,7 @@ class PCISPHPressure:
             wp.launch(
                 pcisph_pressure_accel, dim=n,
                 inputs=[s.params, s.grid.id, x, model.particle_mass, model.particle_flags, model.particle_world,
-                        s.rest_density, pressure, s.wall_grad, self.accel_p],
+                        s.rest_density, pressure, s.wall_grad, s.wall_support, model.gravity, self.accel_p],
                 device=model.device,
             )
             wp.launch(pcisph_check, dim=1, inputs=[s.params, s.status, s.stats], device=model.device)

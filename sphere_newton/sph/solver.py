@@ -147,6 +147,8 @@ def compute_density(
     density: wp.array[float],
     pressure: wp.array[float],
     wall_grad: wp.array[wp.vec3],
+    gravity: wp.array[wp.vec3],
+    wall_support: wp.array[wp.vec3],
 ):
     tid = wp.tid()
     i = wp.hash_grid_point_id(grid, tid)
@@ -163,12 +165,15 @@ def compute_density(
         rho += mass[j] * kernel_w(wp.length(xi - x[j]), params.h, params.kernel)
     rho0 = rest_density[i]
     grad = wp.vec3(0.0)
+    support = wp.vec3(0.0)
     if params.boundary == BOUNDARY_PRESSURE:
-        gamma, g, d_min, n_min = sample_colliders(colliders, body_q, xi, w, params.h)
+        gamma, gv, d_min, n_min, sup = sample_colliders(colliders, body_q, xi, w, params.h, gravity[wp.max(w, 0)])
         rho += rho0 * gamma
-        grad = g
+        grad = gv
+        support = sup
     density[i] = rho
     wall_grad[i] = grad
+    wall_support[i] = support
     if params.method == METHOD_WCSPH:
         pressure[i] = tait_pressure(rho, rho0, params)
     ratio = rho / rho0
@@ -305,7 +310,7 @@ def advance_position(
     if speed > params.max_speed:
         flag_divergence(status, stats, S_SPEED, speed)
         return
-    gamma, grad, d_min, n = sample_colliders(colliders, body_q, xi, world[i], params.h)
+    gamma, grad, d_min, n, sup = sample_colliders(colliders, body_q, xi, world[i], params.h, wp.vec3(0.0))
     if params.boundary == BOUNDARY_SIMPLE:
         r = 0.5 * params.spacing
         if d_min < r:
@@ -443,6 +448,7 @@ class SolverSPH(SolverBase, CouplingInterface):
         self.v_new = wp.zeros(m, dtype=wp.vec3, device=device)
         self.v_smooth = wp.zeros(m, dtype=wp.vec3, device=device) if config.viscosity == "xsph" else None
         self.wall_grad = wp.zeros(m, dtype=wp.vec3, device=device)
+        self.wall_support = wp.zeros(m, dtype=wp.vec3, device=device)
         status = np.zeros(STATUS_SIZE, np.int32)
         status[S_BAD_SUBSTEP] = NO_SUBSTEP
         self.status = wp.array(status, dtype=wp.int32, device=device)
@@ -513,14 +519,14 @@ class SolverSPH(SolverBase, CouplingInterface):
         wp.launch(
             compute_density, dim=n,
             inputs=[p, c, body_q, grid, x, mass, flags, world, self.rest_density, self.status, self.stats, density,
-                    pressure, self.wall_grad],
+                    pressure, self.wall_grad, model.gravity, self.wall_support],
             device=device,
         )
         if self.config.method == "wcsph":
             wp.launch(
                 wcsph_forces, dim=n,
                 inputs=[p, grid, x, v, mass, flags, world, self.rest_density, density, pressure, self.wall_grad,
-                        model.gravity, self.stats, self.accel],
+                        self.wall_support, model.gravity, self.stats, self.accel],
                 device=device,
             )
             accel_p = self.accel_p

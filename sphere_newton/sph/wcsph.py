@@ -12,7 +12,7 @@ import warp as wp
 
 from .diagnostics import F_AMAX
 from .kernels import kernel_grad
-from .params import WALL_PRESSURE_FACTOR, FluidParams, is_fluid
+from .params import WALL_PRESSURE_FACTOR, FluidParams, is_fluid, wall_support_accel
 from .viscosity import VISC_ARTIFICIAL, artificial_viscosity
 
 
@@ -35,6 +35,7 @@ def wcsph_forces(
     density: wp.array[float],
     pressure: wp.array[float],
     wall_grad: wp.array[wp.vec3],
+    wall_support: wp.array[wp.vec3],
     gravity: wp.array[wp.vec3],
     stats: wp.array[wp.float32],
     accel: wp.array[wp.vec3],
@@ -51,7 +52,8 @@ def wcsph_forces(
     rho0 = rest_density[i]
     w = world[i]
     pr_i = pi / (rho_i * rho_i)
-    a = gravity[wp.max(w, 0)]
+    g = gravity[wp.max(w, 0)]
+    a = g
     query = wp.hash_grid_query(grid, xi, params.h, w)
     j = int(0)
     while wp.hash_grid_query_next(query, j):
@@ -69,5 +71,6 @@ def wcsph_forces(
                 params.kernel,
             )
     a -= WALL_PRESSURE_FACTOR * pr_i * rho0 * wall_grad[i]
+    a += wall_support_accel(pi, rho_i, rho0, wall_support[i], g, params.h)
     accel[i] = a
     wp.atomic_max(stats, F_AMAX, wp.length(a))

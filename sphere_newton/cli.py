@@ -1,0 +1,262 @@
+# SPDX-License-Identifier: Apache-2.0
+"""The ``sphere-newton`` command line: list scenes, run and record a scene, run a validation case.
+
+Examples::
+
+    sphere-newton scenes
+    sphere-newton run cube --particles 20000 --frames 120 --viewer rerun --out cube.rrd
+    sphere-newton run dambreak --method pcisph --viewer usd --out dambreak.usda
+    sphere-newton run sphere --device cuda:0 --capture --benchmark
+    sphere-newton validate hydrostatic --method wcsph --json
+
+Options follow Newton's example harness (``--device``, ``--viewer``, ``--num-frames``, ``--output-path``,
+``--benchmark``); the viewers are file recorders only (``null``, ``rerun`` -> ``.rrd``, ``usd`` -> ``.usda``).
+Exit codes: 0 on success (``validate`` also when the case fails; read ``passed``), 2 for a bad argument,
+an unknown scene or case, or a diverged simulation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from .sph import SimulationDivergedError
+from .sph.config import BOUNDARY_MODES, METHODS
+
+VIEWERS = ("null", "rerun", "usd")
+DEFAULT_OUT = {"rerun": "out.rrd", "usd": "out.usda"}
+EXIT_ERROR = 2
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``sphere-newton`` (subcommands ``scenes``, ``run``, ``validate``)."""
+    parser = argparse.ArgumentParser(
+        prog="sphere-newton", description="SPH fluid scenes and validation cases for NVIDIA Newton."
+    )
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--verbose", action="store_true", help="Show Warp's start-up and kernel-module messages.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    sub.add_parser("scenes", parents=[common], help="List the scenes with their default particle counts.")
+
+    run = sub.add_parser("run", parents=[common], help="Step a scene for some frames and optionally record it.")
+    run.add_argument("scene", metavar="SCENE", help="Scene name (see 'sphere-newton scenes').")
+    run.add_argument("--method", choices=METHODS, default="wcsph", help="Pressure solver (default: wcsph).")
+    run.add_argument("--device", default=None, help="Warp device, e.g. cpu or cuda:0 (default: Warp's default).")
+    run.add_argument("--frames", "--num-frames", dest="frames", type=_positive_int, default=100,
+                     help="Frames to simulate (default: 100).")
+    run.add_argument("--particles", type=_positive_int, default=None,
+                     help="Fluid particles per world (default: the scene's).")
+    run.add_argument("--worlds", type=_positive_int, default=1, help="Independent copies of the scene (default: 1).")
+    run.add_argument("--viewer", choices=VIEWERS, default="null",
+                     help="Recorder: null (nothing), rerun (.rrd file) or usd (.usda file). Default: null.")
+    run.add_argument("--out", "--output-path", dest="out", default=None,
+                     help="Output file of the viewer (default: out.rrd for rerun, out.usda for usd).")
+    run.add_argument("--capture", action="store_true", help="Capture each frame's step in a graph and replay it.")
+    run.add_argument("--boundary", choices=BOUNDARY_MODES, default=None,
+                     help="Wall model (default: the solver's, pressure).")
+    run.add_argument("--benchmark", action="store_true",
+                     help="Also print frames/s and substeps/s (stepping only, first frame excluded as warm-up).")
+
+    val = sub.add_parser("validate", parents=[common], help="Run a validation case and report its metrics.")
+    val.add_argument("case", metavar="CASE", help="Validation case, e.g. hydrostatic or dambreak.")
+    val.add_argument("--method", choices=METHODS, default="wcsph", help="Pressure solver (default: wcsph).")
+    val.add_argument("--device", default=None, help="Warp device (default: Warp's default).")
+    val.add_argument("--particles", type=_positive_int, default=None, help="Resolution (default: the case's).")
+    val.add_argument("--json", action="store_true", help="Print the result as one JSON object on the last line.")
+    return parser
+
+
+def _error(message: str) -> int:
+    print(f"sphere-newton: error: {message}", file=sys.stderr)
+    return EXIT_ERROR
+
+
+def _progress_bar(total: int | None, desc: str):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="frame", file=sys.stderr, dynamic_ncols=True, leave=False,
+                disable=not sys.stderr.isatty())
+
+
+def _cmd_scenes(args: argparse.Namespace) -> int:
+    from .scene.scenes import SCENES
+
+    width = max((len(name) for name in SCENES), default=0)
+    for name in sorted(SCENES):
+        spec = SCENES[name]
+        print(f"{name:<{width}}  {spec.default_particles:>8,d} particles  {spec.description}")
+    return 0
+
+
+def _make_recorder(args: argparse.Namespace, scene):
+    if args.viewer == "null":
+        return None
+    out = args.out or DEFAULT_OUT[args.viewer]
+    if args.viewer == "rerun":
+        from .viz.rerun import RerunRecorder
+
+        return RerunRecorder(out, scene)
+    from .viz.usd import UsdRecorder
+
+    return UsdRecorder(out, scene, num_frames=args.frames + 1)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from .scene.scenes import SCENES, make_scene
+
+    if args.scene not in SCENES:
+        return _error(f"unknown scene {args.scene!r}; available: {', '.join(sorted(SCENES))}")
+    overrides = {} if args.boundary is None else {"boundary": args.boundary}
+    try:
+        scene = make_scene(args.scene, particles=args.particles, method=args.method, device=args.device,
+                           worlds=args.worlds, capture=args.capture, **overrides)
+    except (ValueError, RuntimeError) as e:
+        return _error(f"cannot build scene {args.scene!r}: {e}")
+
+    frame_dt = scene.frame_dt
+    recorder = _make_recorder(args, scene)
+    step_times: list[float] = []
+    substeps: list[int] = []
+    done = 0
+    wall_start = time.perf_counter()
+    bar = _progress_bar(args.frames, args.scene)
+    try:
+        if recorder is not None:
+            recorder.log_frame(0, 0.0, scene, None)
+        for frame in range(1, args.frames + 1):
+            scene.stepper.step()
+            done = frame
+            step_times.append(scene.stepper.step_time)
+            if args.benchmark:
+                substeps.append(scene.fluid.diagnostics()["substeps"])
+            if recorder is not None:
+                recorder.log_frame(frame, frame * frame_dt, scene, scene.stepper.step_time)
+            bar.update(1)
+    except SimulationDivergedError as e:
+        bar.close()
+        print(f"sphere-newton: {args.scene}: frame {done + 1}: {e}", file=sys.stderr)
+        return EXIT_ERROR
+    finally:
+        bar.close()
+        if recorder is not None:
+            recorder.close()
+    wall = time.perf_counter() - wall_start
+
+    stepping = sum(step_times)
+    lost = scene.fluid.diagnostics()["particles_lost"]
+    rate = done / stepping if stepping > 0 else math.inf
+    print(
+        f"{args.scene} ({args.method}, {scene.model.device}, {args.worlds} world{'s' if args.worlds > 1 else ''}): "
+        f"{done} frames, {scene.fluid.fluid_count} particles, {done * frame_dt:.4g} s simulated, "
+        f"wall {wall:.3f} s (stepping {stepping:.3f} s), {rate:.3g} steps/s, {lost} particles lost"
+    )
+    if args.benchmark:
+        # the first frame carries kernel loading and graph capture; leave it out when there is more than one
+        skip = 1 if done > 1 else 0
+        t = sum(step_times[skip:])
+        n = done - skip
+        s = sum(substeps[skip:])
+        fps = n / t if t > 0 else math.inf
+        sps = s / t if t > 0 else math.inf
+        print(f"benchmark: {fps:.4g} frames/s, {sps:.4g} substeps/s ({s / max(n, 1):.1f} substeps/frame, "
+              f"{n} frame{'s' if n != 1 else ''} in {t:.3f} s{', first frame excluded' if skip else ''})")
+    if recorder is not None:
+        print(f"wrote {recorder.path}")
+    return 0
+
+
+def _json_default(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return str(value)
+
+
+def _format_value(value) -> str:
+    if isinstance(value, bool):
+        return str(value)
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return f"[{len(value)} values]"
+    return str(value)
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from .validation import CASES
+
+    if args.case not in CASES:
+        return _error(f"unknown validation case {args.case!r}; available: {', '.join(sorted(CASES))}")
+    kwargs = {"method": args.method, "device": args.device}
+    if args.particles is not None:
+        kwargs["particles"] = args.particles
+    bar = _progress_bar(None, args.case)
+
+    def progress(done: int, total: int) -> None:
+        if bar.total != total:
+            bar.total = total
+        bar.n = done
+        bar.refresh()
+
+    start = time.perf_counter()
+    try:
+        result = CASES[args.case](progress=progress, **kwargs)
+    except SimulationDivergedError as e:
+        bar.close()
+        print(f"sphere-newton: validate {args.case} ({args.method}): {e}", file=sys.stderr)
+        if args.json:
+            print(json.dumps({"case": args.case, "method": args.method, "passed": False, "error": str(e)}))
+        return EXIT_ERROR
+    finally:
+        bar.close()
+    wall = time.perf_counter() - start
+
+    passed = bool(result.get("passed", False))
+    print(f"validate {args.case} ({args.method}): {'PASSED' if passed else 'FAILED'} in {wall:.1f} s")
+    shown = {k: v for k, v in result.items() if k not in ("case", "method", "passed")}
+    width = max((len(k) for k in shown), default=0)
+    for key, value in shown.items():
+        print(f"  {key:<{width}}  {_format_value(value)}")
+    print(f"passed: {passed}")
+    if args.json:
+        print(json.dumps(result, default=_json_default))
+    return 0
+
+
+COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
+    "scenes": _cmd_scenes,
+    "run": _cmd_run,
+    "validate": _cmd_validate,
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``sphere-newton``; returns the exit code."""
+    args = build_parser().parse_args(argv)
+    import warp as wp
+
+    if not args.verbose:  # as Newton's examples' --quiet: hide Warp's banner and module-load messages
+        wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)
+    return COMMANDS[args.command](args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,66 @@
+# SPDX-License-Identifier: Apache-2.0
+"""SceneStepper: advances a whole scene frame by frame, optionally as one captured graph per frame."""
+
+from __future__ import annotations
+
+import time
+
+import warp as wp
+
+import newton
+
+
+class SceneStepper:
+    """Runs the solvers a scene has, in place on one :class:`newton.State`.
+
+    Only the parts present are stepped: a fluid-only scene launches nothing but the fluid solver.
+
+    Args:
+        model: The Newton model.
+        fluid: The fluid solver (``None`` for a scene without fluid).
+        frame_dt: Simulated time per frame [s].
+        capture: Capture each frame's step in a graph (CUDA graph on GPUs; Warp's CPU capture on CPU) and
+            replay it; results equal the uncaptured step.
+    """
+
+    def __init__(self, model: newton.Model, fluid=None, frame_dt: float = 1.0 / 60.0, capture: bool = False):
+        if not frame_dt > 0.0:
+            raise ValueError(f"frame_dt must be positive; got {frame_dt!r}")
+        self.model = model
+        self.fluid = fluid
+        self.frame_dt = float(frame_dt)
+        self.state = model.state()
+        self.control = model.control()
+        self.frame = 0
+        self.step_time = 0.0  # wall-clock seconds of the last frame
+        self.graph = None
+        self.capture = capture
+        self._check_interval = 1
+
+    @property
+    def solvers(self) -> list:
+        return [s for s in (self.fluid,) if s is not None]
+
+    def _simulate(self) -> None:
+        if self.fluid is not None:
+            self.fluid.step(self.state, self.state, self.control, None, self.frame_dt)
+
+    def _capture(self) -> None:
+        with wp.ScopedCapture(device=self.model.device) as cap:
+            self._simulate()
+        self.graph = cap.graph
+
+    def step(self) -> None:
+        """Advance one frame; raises :class:`~sphere_newton.sph.SimulationDivergedError` on blow-up."""
+        t0 = time.perf_counter()
+        if self.capture:
+            if self.graph is None:
+                self._capture()
+            wp.capture_launch(self.graph)
+        else:
+            self._simulate()
+        wp.synchronize_device(self.model.device)
+        self.step_time = time.perf_counter() - t0
+        self.frame += 1
+        for solver in self.solvers:
+            solver.raise_if_diverged()

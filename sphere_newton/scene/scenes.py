@@ -1,0 +1,174 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Named fluid scenes: the seed's Cube and Sphere, and the validation cases (hydrostatic column, dam break)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import newton
+
+from ..coupling.stepper import SceneStepper
+from ..sph.config import SPHConfig
+from ..sph.solver import SolverSPH
+from .colliders import add_box_container, add_sphere_container
+from .fluid import add_fluid_block, spacing_for_count
+
+MARTIN_MOYCE_A = 0.05715  # column width a [m] (2.25 in), height 2a
+
+
+@dataclass
+class Container:
+    """What the viewers draw of a container: ``kind`` is ``"box"`` (half extents) or ``"sphere"`` (radius)."""
+
+    kind: str
+    center: tuple[float, float, float]
+    size: tuple[float, float, float] | float
+
+
+@dataclass
+class Scene:
+    """A ready scene: the model, its solvers in a stepper, and what the viewers and validators need."""
+
+    name: str
+    model: newton.Model
+    fluid: SolverSPH
+    stepper: SceneStepper
+    spacing: float
+    containers: list[Container] = field(default_factory=list)
+    info: dict = field(default_factory=dict)
+
+    @property
+    def state(self) -> newton.State:
+        return self.stepper.state
+
+    @property
+    def frame_dt(self) -> float:
+        return self.stepper.frame_dt
+
+
+@dataclass
+class SceneSpec:
+    name: str
+    description: str
+    build: Callable[..., Scene]
+    default_particles: int
+
+
+SCENES: dict[str, SceneSpec] = {}
+
+
+def register_scene(name: str, description: str, default_particles: int):
+    def deco(fn):
+        SCENES[name] = SceneSpec(name, description, fn, default_particles)
+        return fn
+
+    return deco
+
+
+def make_scene(
+    name: str,
+    particles: int | None = None,
+    method: str = "wcsph",
+    device: str | None = None,
+    worlds: int = 1,
+    capture: bool = False,
+    **config_overrides,
+) -> Scene:
+    """Build a named scene. ``particles`` sets the resolution (per world); config overrides go to SPHConfig."""
+    if name not in SCENES:
+        raise ValueError(f"unknown scene {name!r}; available: {', '.join(sorted(SCENES))}")
+    if not isinstance(worlds, int) or worlds < 1:
+        raise ValueError(f"worlds must be a positive integer; got {worlds!r}")
+    spec = SCENES[name]
+    config = SPHConfig(method=method, **config_overrides)
+    return spec.build(
+        particles=particles or spec.default_particles, config=config, device=device, worlds=worlds, capture=capture
+    )
+
+
+def _finish(name, builder, config, spacing, containers, frame_dt, device, capture, info=None) -> Scene:
+    model = builder.finalize(device=device)
+    fluid = SolverSPH(model, config)
+    stepper = SceneStepper(model, fluid=fluid, frame_dt=frame_dt, capture=capture)
+    return Scene(name, model, fluid, stepper, spacing, containers, info or {})
+
+
+def _worlds(builder: newton.ModelBuilder, worlds: int, add: Callable[[newton.ModelBuilder], None]) -> None:
+    for _ in range(worlds):
+        builder.begin_world()
+        add(builder)
+        builder.end_world()
+
+
+@register_scene("cube", "seed Cube: a 0.5 m cube of water falls into a 1 m cubic container", 125_000)
+def build_cube(particles, config, device, worlds, capture) -> Scene:
+    spacing = spacing_for_count(0.5**3, particles)
+    box = Container("box", (0.5, 0.5, 0.5), (0.5, 0.5, 0.5))
+
+    def add(b):
+        add_box_container(b, box.center, box.size)
+        add_fluid_block(b, (0.25, 0.25, 0.45), (0.75, 0.75, 0.95), spacing)
+
+    builder = newton.ModelBuilder()
+    SolverSPH.register_custom_attributes(builder)
+    _worlds(builder, worlds, add)
+    return _finish("cube", builder, config, spacing, [box], 1.0 / 60.0, device, capture)
+
+
+@register_scene("sphere", "seed Sphere: a 0.5 m cube of water falls inside a 1 m spherical container", 125_000)
+def build_sphere(particles, config, device, worlds, capture) -> Scene:
+    spacing = spacing_for_count(0.5**3, particles)
+    ball = Container("sphere", (0.5, 0.5, 0.5), 0.5)
+
+    def add(b):
+        add_sphere_container(b, ball.center, ball.size)
+        add_fluid_block(b, (0.25, 0.25, 0.25), (0.75, 0.75, 0.75), spacing)
+
+    builder = newton.ModelBuilder()
+    SolverSPH.register_custom_attributes(builder)
+    _worlds(builder, worlds, add)
+    return _finish("sphere", builder, config, spacing, [ball], 1.0 / 60.0, device, capture)
+
+
+@register_scene("hydrostatic", "a water column at rest in a closed box (validation)", 1024)
+def build_hydrostatic(particles, config, device, worlds, capture) -> Scene:
+    # a column n x n x 2n particles (twice as high as wide), as close to `particles` as the lattice allows
+    n = max(2, round((particles / 2.0) ** (1.0 / 3.0)))
+    height = 0.2
+    spacing = height / (2 * n)
+    width = n * spacing
+    box = Container("box", (0.5 * width, 0.5 * width, height), (0.5 * width, 0.5 * width, height))
+
+    def add(b):
+        add_box_container(b, box.center, box.size)
+        add_fluid_block(b, (0.0, 0.0, 0.0), (width, width, height), spacing)
+
+    builder = newton.ModelBuilder()
+    SolverSPH.register_custom_attributes(builder)
+    _worlds(builder, worlds, add)
+    return _finish("hydrostatic", builder, config, spacing, [box], 1.0 / 40.0, device, capture,
+                   {"height": height, "width": width})
+
+
+@register_scene("dambreak", "Martin & Moyce 1952 dam break: a column a x 2a collapses (quasi-2D slab)", 2000)
+def build_dambreak(particles, config, device, worlds, capture) -> Scene:
+    a = MARTIN_MOYCE_A
+    # particles = (a/dx) * (2a/dx) * layers, with 4 layers across the slab
+    layers = 4
+    per_a = max(4, round(math.sqrt(particles / (2.0 * layers))))
+    spacing = a / per_a
+    depth = layers * spacing
+    length = 6.0 * a
+    tank = Container("box", (0.5 * length, 0.5 * depth, 1.5 * a), (0.5 * length, 0.5 * depth, 1.5 * a))
+
+    def add(b):
+        add_box_container(b, tank.center, tank.size)
+        add_fluid_block(b, (0.0, 0.0, 0.0), (a, depth, 2.0 * a), spacing)
+
+    builder = newton.ModelBuilder()
+    SolverSPH.register_custom_attributes(builder)
+    _worlds(builder, worlds, add)
+    frame_dt = 0.1 / math.sqrt(2.0 * 9.81 / a)  # 0.1 in Martin & Moyce's time T = t sqrt(2g/a)
+    return _finish("dambreak", builder, config, spacing, [tank], frame_dt, device, capture, {"a": a})

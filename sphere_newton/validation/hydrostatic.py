@@ -1,0 +1,75 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Hydrostatic column: a settled column in a closed box against p = rho g (H - z)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..scene.scenes import make_scene
+
+# pass thresholds per method (issue #2): density error mean, pressure relative L2
+THRESHOLDS = {"wcsph": {"density_error_mean": 0.01}, "pcisph": {"density_error_mean": 0.001}}
+PRESSURE_L2_MAX = 0.05
+
+
+def validate_hydrostatic(
+    method: str = "wcsph", particles: int = 1024, device: str | None = None, settle_time: float = 2.0,
+    average_time: float = 0.5, progress=None, **config,
+) -> dict:
+    """Let a column settle for ``settle_time`` seconds, then measure over ``average_time`` more.
+
+    Density errors are |rho - rho0| / rho0 over particles with a full neighbourhood (deeper than one support
+    radius below the free surface; wall neighbours included, since walls are part of the kernel support).
+    ``pressure_error_l2`` is the relative L2 norm of the time-averaged particle pressure against
+    ``rho g (H - z)`` over all fluid particles, with H the column's rest height (fluid volume / base area).
+    """
+    if method == "pcisph":
+        config.setdefault("dt_max", 2.0e-3)
+        config.setdefault("pcisph_tolerance", 2.0e-4)
+    scene = make_scene("hydrostatic", particles=particles, method=method, device=device, **config)
+    stepper = scene.stepper
+    rho0 = 1000.0
+    g = 9.81
+    height = scene.info["height"]
+    settle_frames = int(round(settle_time / stepper.frame_dt))
+    avg_frames = max(1, int(round(average_time / stepper.frame_dt)))
+    p_sum = None
+    rho_err_means, rho_err_maxs = [], []
+    for frame in range(settle_frames + avg_frames):
+        stepper.step()
+        if progress:
+            progress(frame + 1, settle_frames + avg_frames)
+        if frame < settle_frames:
+            continue
+        x = scene.state.particle_q.numpy()
+        rho = scene.state.sph.density.numpy()
+        p = scene.state.sph.pressure.numpy()
+        p_sum = p.copy() if p_sum is None else p_sum + p
+        z = x[:, 2]
+        interior = z < z.max() - scene.fluid.support_radius
+        err = np.abs(rho[interior] / rho0 - 1.0)
+        rho_err_means.append(float(err.mean()))
+        rho_err_maxs.append(float(err.max()))
+    x = scene.state.particle_q.numpy()
+    p_mean = p_sum / avg_frames
+    p_exact = rho0 * g * np.clip(height - x[:, 2], 0.0, None)
+    l2 = float(np.linalg.norm(p_mean - p_exact) / np.linalg.norm(p_exact))
+    diag = scene.fluid.diagnostics()
+    result = {
+        "case": "hydrostatic",
+        "method": method,
+        "particles": scene.fluid.fluid_count,
+        "spacing": scene.spacing,
+        "density_error_mean": float(np.mean(rho_err_means)),
+        "density_error_max": float(np.max(rho_err_maxs)),
+        "pressure_error_l2": l2,
+        "particles_lost": diag["particles_lost"],
+        "max_speed": diag["max_speed"],
+        "substeps_last_frame": diag["substeps"],
+        "iterations_last_substep": diag["iterations"],
+    }
+    limit = THRESHOLDS[method]["density_error_mean"]
+    result["passed"] = bool(
+        result["density_error_mean"] <= limit and l2 <= PRESSURE_L2_MAX and result["particles_lost"] == 0
+    )
+    return result

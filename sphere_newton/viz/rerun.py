@@ -1,0 +1,191 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Record a fluid rollout to a Rerun ``.rrd`` file (file sink only: no viewer is spawned or served)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+import newton
+
+from .colors import reference_speed, speed_colors
+
+CONTAINER_COLOR = (160, 170, 185, 255)
+
+# Rerun scalar entity -> key of SolverSPH.diagnostics()
+METRICS = {
+    "metrics/density_error": "density_error_mean",
+    "metrics/max_density_ratio": "max_density_ratio",
+    "metrics/max_speed": "max_speed",
+    "metrics/dt": "dt",
+    "metrics/substeps": "substeps",
+    "metrics/iterations": "iterations",
+    "metrics/pressure_solver_error": "pressure_solver_error",
+    "metrics/particles_lost": "particles_lost",
+}
+
+
+def fluid_particle_mask(model: newton.Model) -> np.ndarray:
+    """Boolean mask of the active fluid particles (``sph:rest_density > 0`` and ``ParticleFlags.ACTIVE``)."""
+    n = model.particle_count
+    if n == 0:
+        return np.zeros(0, dtype=bool)
+    fluid = model.sph.rest_density.numpy() > 0.0
+    if model.particle_flags is not None:
+        fluid &= (model.particle_flags.numpy() & int(newton.ParticleFlags.ACTIVE)) != 0
+    return fluid
+
+
+def world_offsets(scene) -> np.ndarray:
+    """Display offsets ``(world_count, 3)`` that lay several worlds out side by side (zeros for one world).
+
+    Same layout rule as Newton's viewers: a grid across the up axis, spaced 1.5 x the largest container extent
+    (rounded up to whole metres).
+    """
+    model = scene.model
+    count = max(int(model.world_count), 1)
+    if count == 1:
+        return np.zeros((1, 3), dtype=np.float32)
+    extents = [2.0 * (np.full(3, c.size) if c.kind == "sphere" else np.asarray(c.size)) for c in scene.containers]
+    extent = max((float(e.max()) for e in extents), default=1.0)
+    spacing = [float(np.ceil(1.5 * extent))] * 3
+    spacing[int(model.up_axis)] = 0.0
+    return np.asarray(newton.utils.compute_world_offsets(count, tuple(spacing), model.up_axis), dtype=np.float32)
+
+
+class RerunRecorder:
+    """Writes a scene's rollout to a ``.rrd`` file with ``frame`` (sequence) and ``sim_time`` (duration) timelines.
+
+    Logged entities (``worlds/{w}/`` prefixed when the model has several worlds, each with a static
+    ``Transform3D`` that lays the worlds out side by side):
+
+    - ``containers/{k}``: the scene's containers, static (``Boxes3D`` / ``Ellipsoids3D``, wireframe).
+    - ``fluid``: the active fluid particles each frame (``Points3D``, radius = spacing / 2, coloured by speed
+      with :func:`~sphere_newton.viz.colors.speed_colors` over ``[0, speed_range]``).
+    - ``metrics/*``: per-frame scalars from ``scene.fluid.diagnostics()`` and ``metrics/step_time`` (wall s).
+
+    Only ``scene.state``, ``scene.model`` and ``scene.fluid.diagnostics()`` are read.
+
+    Args:
+        path: Output ``.rrd`` file (parent directories are created).
+        scene: The :class:`~sphere_newton.scene.scenes.Scene` to record.
+        recording_id: Rerun recording id; ``None`` lets Rerun pick a random one.
+        speed_range: Speed [m/s] at the top of the colour ramp; ``None`` uses
+            :func:`~sphere_newton.viz.colors.reference_speed` (free fall over the container height).
+        colormap: ``"viridis"`` or ``"turbo"``.
+        application_id: Rerun application id.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        scene,
+        *,
+        recording_id: str | None = None,
+        speed_range: float | None = None,
+        colormap: str = "viridis",
+        application_id: str = "sphere-newton",
+    ):
+        import rerun as rr
+
+        self._rr = rr
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.speed_range = float(speed_range) if speed_range is not None else reference_speed(scene)
+        self.colormap = colormap
+        self.radius = 0.5 * float(scene.spacing)
+        self.rec = rr.RecordingStream(application_id, recording_id=recording_id)
+        self.rec.save(str(self.path))
+        self._closed = False
+        self._multi_world = int(scene.model.world_count) > 1
+        self._offsets = world_offsets(scene)
+        self._log_static(scene)
+
+    def _prefix(self, world: int) -> str:
+        return f"worlds/{world}/" if self._multi_world and world >= 0 else ""
+
+    def _log_static(self, scene) -> None:
+        rr, rec = self._rr, self.rec
+        up = int(scene.model.up_axis)
+        coords = (rr.ViewCoordinates.RIGHT_HAND_X_UP, rr.ViewCoordinates.RIGHT_HAND_Y_UP,
+                  rr.ViewCoordinates.RIGHT_HAND_Z_UP)[up]
+        rec.log("/", coords, static=True)
+        rec.log(
+            "info",
+            rr.TextDocument(
+                f"scene: {scene.name}\nfluid particles: {scene.fluid.fluid_count}\nspacing: {scene.spacing:.4g} m\n"
+                f"colour: speed, {self.colormap}, 0 .. {self.speed_range:.3g} m/s"
+            ),
+            static=True,
+        )
+        worlds = range(len(self._offsets)) if self._multi_world else [0]
+        for w in worlds:
+            prefix = self._prefix(w)
+            if self._multi_world:
+                rec.log(f"worlds/{w}", rr.Transform3D(translation=self._offsets[w]), static=True)
+            for k, c in enumerate(scene.containers):
+                entity = f"{prefix}containers/{k}"
+                if c.kind == "sphere":
+                    r = float(c.size)
+                    arch = rr.Ellipsoids3D(
+                        centers=[c.center], half_sizes=[(r, r, r)], colors=[CONTAINER_COLOR],
+                        fill_mode=rr.components.FillMode.MajorWireframe,
+                    )
+                else:
+                    arch = rr.Boxes3D(
+                        centers=[c.center], half_sizes=[c.size], colors=[CONTAINER_COLOR],
+                        fill_mode=rr.components.FillMode.MajorWireframe,
+                    )
+                rec.log(entity, arch, static=True)
+
+    def log_frame(self, frame: int, sim_time: float, scene, step_time: float | None = None) -> None:
+        """Log one frame: the fluid particles and, unless ``step_time`` is ``None`` (initial state), the metrics.
+
+        Args:
+            frame: Frame index (the ``frame`` timeline).
+            sim_time: Simulated time [s] (the ``sim_time`` timeline).
+            scene: The scene (its current ``state`` is logged).
+            step_time: Wall-clock seconds the frame's step took.
+        """
+        if self._closed:
+            raise RuntimeError("RerunRecorder is closed")
+        rr, rec = self._rr, self.rec
+        rec.set_time("frame", sequence=int(frame))
+        rec.set_time("sim_time", duration=float(sim_time))
+
+        model = scene.model
+        mask = fluid_particle_mask(model)
+        q = scene.state.particle_q.numpy()[mask]
+        qd = scene.state.particle_qd.numpy()[mask]
+        colors = speed_colors(qd, self.speed_range, name=self.colormap)
+        if self._multi_world and model.particle_world is not None:
+            world = model.particle_world.numpy()[mask]
+            # every world each frame (an empty one clears its points); -1 = global particles
+            for w in sorted(set(range(len(self._offsets))) | set(np.unique(world).tolist())):
+                sel = world == w
+                rec.log(f"{self._prefix(int(w))}fluid", rr.Points3D(q[sel], colors=colors[sel], radii=self.radius))
+        else:
+            rec.log("fluid", rr.Points3D(q, colors=colors, radii=self.radius))
+
+        if step_time is None:
+            return
+        diag = scene.fluid.diagnostics()
+        for entity, key in METRICS.items():
+            rec.log(entity, rr.Scalars(float(diag[key])))
+        rec.log("metrics/step_time", rr.Scalars(float(step_time)))
+
+    def close(self) -> None:
+        """Flush everything to the file and close it (safe to call twice)."""
+        if self._closed:
+            return
+        self._closed = True
+        self.rec.flush()
+        self.rec.disconnect()
+
+    def __enter__(self) -> RerunRecorder:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

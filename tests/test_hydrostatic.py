@@ -1,0 +1,22 @@
+# SPDX-License-Identifier: Apache-2.0
+"""A settled column in a closed box: density and pressure against rho g (H - z)."""
+
+import pytest
+
+from sphere_newton.validation import validate_hydrostatic
+
+
+def test_hydrostatic_wcsph():
+    r = validate_hydrostatic(method="wcsph", particles=1024)
+    assert r["density_error_mean"] <= 0.01, r
+    assert r["pressure_error_l2"] <= 0.05, r
+    assert r["particles_lost"] == 0
+    assert r["passed"]
+
+
+def test_hydrostatic_pcisph():
+    r = validate_hydrostatic(method="pcisph", particles=1024, settle_time=1.0, average_time=0.25)
+    assert r["density_error_mean"] <= 0.001, r
+    assert r["pressure_error_l2"] <= 0.05, r
+    assert r["particles_lost"] == 0
+    assert r["passed"]
