@@ -59,20 +59,40 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("scene", metavar="SCENE", help="Scene name (see 'sphere-newton scenes').")
     run.add_argument("--method", choices=METHODS, default="wcsph", help="Pressure solver (default: wcsph).")
     run.add_argument("--device", default=None, help="Warp device, e.g. cpu or cuda:0 (default: Warp's default).")
-    run.add_argument("--frames", "--num-frames", dest="frames", type=_positive_int, default=100,
-                     help="Frames to simulate (default: 100).")
-    run.add_argument("--particles", type=_positive_int, default=None,
-                     help="Fluid particles per world (default: the scene's).")
+    run.add_argument(
+        "--frames",
+        "--num-frames",
+        dest="frames",
+        type=_positive_int,
+        default=100,
+        help="Frames to simulate (default: 100).",
+    )
+    run.add_argument(
+        "--particles", type=_positive_int, default=None, help="Fluid particles per world (default: the scene's)."
+    )
     run.add_argument("--worlds", type=_positive_int, default=1, help="Independent copies of the scene (default: 1).")
-    run.add_argument("--viewer", choices=VIEWERS, default="null",
-                     help="Recorder: null (nothing), rerun (.rrd file) or usd (.usda file). Default: null.")
-    run.add_argument("--out", "--output-path", dest="out", default=None,
-                     help="Output file of the viewer (default: out.rrd for rerun, out.usda for usd).")
+    run.add_argument(
+        "--viewer",
+        choices=VIEWERS,
+        default="null",
+        help="Recorder: null (nothing), rerun (.rrd file) or usd (.usda file). Default: null.",
+    )
+    run.add_argument(
+        "--out",
+        "--output-path",
+        dest="out",
+        default=None,
+        help="Output file of the viewer (default: out.rrd for rerun, out.usda for usd).",
+    )
     run.add_argument("--capture", action="store_true", help="Capture each frame's step in a graph and replay it.")
-    run.add_argument("--boundary", choices=BOUNDARY_MODES, default=None,
-                     help="Wall model (default: the solver's, pressure).")
-    run.add_argument("--benchmark", action="store_true",
-                     help="Also print frames/s and substeps/s (stepping only, first frame excluded as warm-up).")
+    run.add_argument(
+        "--boundary", choices=BOUNDARY_MODES, default=None, help="Wall model (default: the solver's, pressure)."
+    )
+    run.add_argument(
+        "--benchmark",
+        action="store_true",
+        help="Also print frames/s and substeps/s (stepping only, first frame excluded as warm-up).",
+    )
 
     val = sub.add_parser("validate", parents=[common], help="Run a validation case and report its metrics.")
     val.add_argument("case", metavar="CASE", help="Validation case, e.g. hydrostatic or dambreak.")
@@ -91,8 +111,15 @@ def _error(message: str) -> int:
 def _progress_bar(total: int | None, desc: str):
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=desc, unit="frame", file=sys.stderr, dynamic_ncols=True, leave=False,
-                disable=not sys.stderr.isatty())
+    return tqdm(
+        total=total,
+        desc=desc,
+        unit="frame",
+        file=sys.stderr,
+        dynamic_ncols=True,
+        leave=False,
+        disable=not sys.stderr.isatty(),
+    )
 
 
 def _cmd_scenes(args: argparse.Namespace) -> int:
@@ -125,13 +152,23 @@ def _cmd_run(args: argparse.Namespace) -> int:
         return _error(f"unknown scene {args.scene!r}; available: {', '.join(sorted(SCENES))}")
     overrides = {} if args.boundary is None else {"boundary": args.boundary}
     try:
-        scene = make_scene(args.scene, particles=args.particles, method=args.method, device=args.device,
-                           worlds=args.worlds, capture=args.capture, **overrides)
+        scene = make_scene(
+            args.scene,
+            particles=args.particles,
+            method=args.method,
+            device=args.device,
+            worlds=args.worlds,
+            capture=args.capture,
+            **overrides,
+        )
     except (ValueError, RuntimeError) as e:
         return _error(f"cannot build scene {args.scene!r}: {e}")
 
     frame_dt = scene.frame_dt
-    recorder = _make_recorder(args, scene)
+    try:
+        recorder = _make_recorder(args, scene)
+    except OSError as e:
+        return _error(f"cannot write {args.viewer} output: {e}")
     step_times: list[float] = []
     substeps: list[int] = []
     done = 0
@@ -175,8 +212,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         s = sum(substeps[skip:])
         fps = n / t if t > 0 else math.inf
         sps = s / t if t > 0 else math.inf
-        print(f"benchmark: {fps:.4g} frames/s, {sps:.4g} substeps/s ({s / max(n, 1):.1f} substeps/frame, "
-              f"{n} frame{'s' if n != 1 else ''} in {t:.3f} s{', first frame excluded' if skip else ''})")
+        print(
+            f"benchmark: {fps:.4g} frames/s, {sps:.4g} substeps/s ({s / max(n, 1):.1f} substeps/frame, "
+            f"{n} frame{'s' if n != 1 else ''} in {t:.3f} s{', first frame excluded' if skip else ''})"
+        )
     if recorder is not None:
         print(f"wrote {recorder.path}")
     return 0

@@ -179,7 +179,7 @@ def compute_density(
     ratio = rho / rho0
     wp.atomic_max(stats, F_RHO_MAX, ratio)
     wp.atomic_add(stats, F_COUNT, 1.0)
-    wp.atomic_add(stats, F_ERR_SUM_DENSITY, wp.abs(ratio - 1.0))
+    wp.atomic_add(stats, F_ERR_SUM_DENSITY, wp.max(ratio - 1.0, 0.0))
     if not wp.isfinite(rho):
         flag_divergence(status, stats, S_NAN, rho)
     elif ratio > params.max_density_ratio:

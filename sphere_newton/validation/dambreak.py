@@ -14,6 +14,7 @@ from ..scene.scenes import make_scene
 SURGE_TABLE = "martin_moyce_1952/martin_moyce_1952_surge_n2_2_table.csv"
 T_MAX = 3.0
 ERROR_MAX = 0.10
+VISCOSITY_ALPHA = 0.1
 
 
 def validation_data_dir() -> Path:
@@ -48,8 +49,10 @@ def validate_dambreak(
     """Collapse a column a x 2a and track the surge front (the farthest fluid particle's leading edge).
 
     ``surge_front_error_mean`` is the mean of |Z_sim - Z_exp| / Z_exp over the tabulated points with
-    T <= 3, Z_sim interpolated at the measured arrival times T.
+    T <= 3, Z_sim interpolated at the measured arrival times T. The case runs with artificial viscosity
+    alpha = 0.1 unless told otherwise (docs/validation.md gives the sensitivity to alpha).
     """
+    config.setdefault("viscosity_alpha", VISCOSITY_ALPHA)
     scene = make_scene("dambreak", particles=particles, method=method, device=device, **config)
     a = scene.info["a"]
     tscale = math.sqrt(2.0 * 9.81 / a)

@@ -109,8 +109,11 @@ class RerunRecorder:
     def _log_static(self, scene) -> None:
         rr, rec = self._rr, self.rec
         up = int(scene.model.up_axis)
-        coords = (rr.ViewCoordinates.RIGHT_HAND_X_UP, rr.ViewCoordinates.RIGHT_HAND_Y_UP,
-                  rr.ViewCoordinates.RIGHT_HAND_Z_UP)[up]
+        coords = (
+            rr.ViewCoordinates.RIGHT_HAND_X_UP,
+            rr.ViewCoordinates.RIGHT_HAND_Y_UP,
+            rr.ViewCoordinates.RIGHT_HAND_Z_UP,
+        )[up]
         rec.log("/", coords, static=True)
         rec.log(
             "info",
@@ -130,12 +133,16 @@ class RerunRecorder:
                 if c.kind == "sphere":
                     r = float(c.size)
                     arch = rr.Ellipsoids3D(
-                        centers=[c.center], half_sizes=[(r, r, r)], colors=[CONTAINER_COLOR],
+                        centers=[c.center],
+                        half_sizes=[(r, r, r)],
+                        colors=[CONTAINER_COLOR],
                         fill_mode=rr.components.FillMode.MajorWireframe,
                     )
                 else:
                     arch = rr.Boxes3D(
-                        centers=[c.center], half_sizes=[c.size], colors=[CONTAINER_COLOR],
+                        centers=[c.center],
+                        half_sizes=[c.size],
+                        colors=[CONTAINER_COLOR],
                         fill_mode=rr.components.FillMode.MajorWireframe,
                     )
                 rec.log(entity, arch, static=True)
