@@ -14,3 +14,10 @@ def test_dambreak_surge_front_wcsph():
     z = np.asarray(r["Z_series"])
     assert np.all(np.diff(z) >= -1e-6)
     assert r["passed"]
+
+
+def test_dambreak_surge_front_pcisph():
+    r = validate_dambreak(method="pcisph", particles=2000)
+    assert r["surge_front_error_mean"] <= 0.10, r["surge_front_error_mean"]
+    assert r["particles_lost"] == 0
+    assert r["passed"]

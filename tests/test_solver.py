@@ -87,7 +87,7 @@ def test_forced_blowup_raises_and_leaves_no_nans():
 
 def test_time_step_collapse_is_divergence():
     model = _tank_builder().finalize(device="cpu")
-    solver = SolverSPH(model, dt_min=1.0e-2)  # CFL step is ~1e-4: below dt_min
+    solver = SolverSPH(model, dt_min=2.0e-3)  # the WCSPH CFL step here is ~1e-4: below dt_min
     s0, s1 = model.state(), model.state()
     with pytest.raises(SimulationDivergedError, match="dt_min"):
         solver.step(s0, s1, None, None, 1.0 / 60.0)

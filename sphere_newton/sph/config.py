@@ -75,6 +75,8 @@ class SPHConfig:
 
     pcisph_tolerance: float = 1.0e-3
     """PCISPH stops iterating when the mean compression (rho* - rho0)/rho0 is below this."""
+    pcisph_max_error: float = 0.01
+    """... and the largest compression of any particle is below this."""
     pcisph_min_iterations: int = 3
     pcisph_max_iterations: int = 100
 
@@ -109,6 +111,7 @@ class SPHConfig:
         _check_range("dt_min", self.dt_min, 0.0, None, lo_open=True)
         _check_range("dt_max", self.dt_max, self.dt_min, 1.0)
         _check_range("pcisph_tolerance", self.pcisph_tolerance, 0.0, 0.1, lo_open=True)
+        _check_range("pcisph_max_error", self.pcisph_max_error, self.pcisph_tolerance, 1.0)
         for name in ("pcisph_min_iterations", "pcisph_max_iterations", "check_interval"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):

@@ -34,7 +34,8 @@ F_DT_CFL = wp.constant(9)
 F_COUNT = wp.constant(10)  # active fluid particles seen in the last density pass
 F_ERR_SUM_DENSITY = wp.constant(11)  # sum of max(rho - rho0, 0) / rho0 (compression) in the last density pass
 F_VMAX_LAST = wp.constant(12)  # max fluid speed at the start of the last substep
-STATS_SIZE = 13
+F_ERR_MAX = wp.constant(13)  # largest predicted compression of the current pressure iteration
+STATS_SIZE = 14
 
 NO_SUBSTEP = 2**30
 

@@ -45,6 +45,7 @@ class FluidParams:
     domain_lower: wp.vec3
     domain_upper: wp.vec3
     pc_tolerance: float
+    pc_max_error: float
     pc_min_iter: int
     pc_max_iter: int
     pc_lattice_grad2: float  # sum of |grad W|^2 over a full lattice neighbourhood [1/m^8]

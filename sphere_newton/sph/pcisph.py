@@ -6,11 +6,14 @@ Per substep, with the non-pressure acceleration ``a_np`` fixed, iterate:
 1. predict ``x*_i = x_i + dt (v_i + dt (a_np + a_p))``;
 2. predicted density ``rho*_i`` at x* (fluid neighbours plus the wall integral);
 3. ``p_i <- max(p_i + delta_i (rho*_i - rho0), 0)`` with
-   ``delta_i = rho0^2 / (2 dt^2 m_i^2 sum_lattice |grad W|^2)``;
+   ``delta_i = 1 / (dt^2 (2 m_i^2 sum_lattice |grad W|^2 / rho0^2 + |grad gamma_i|^2))``: the lattice term of
+   Solenthaler and Pajarola plus the wall's own response (without it the iteration overshoots at walls);
 4. ``a_p = -sum_j m_j (p_i + p_j) / rho0^2 grad W_ij`` plus the mirrored wall term,
 
-until the mean compression ``max(rho* - rho0, 0) / rho0`` is below the tolerance (at least
-``pcisph_min_iterations``, at most ``pcisph_max_iterations``). The loop runs on the device
+until the mean compression ``max(rho* - rho0, 0) / rho0`` is below ``pcisph_tolerance`` and the largest is
+below ``pcisph_max_error`` (at least ``pcisph_min_iterations``, at most ``pcisph_max_iterations``). The
+mean alone lets a few particles (a jet's tip pressed against a wall) compress by tens of percent while the
+mean is met. The loop runs on the device
 (``wp.capture_while``), so a captured step needs no host synchronisation.
 """
 
@@ -19,7 +22,7 @@ from __future__ import annotations
 import warp as wp
 
 from .boundary import Colliders, sample_colliders
-from .diagnostics import F_COUNT, F_DT, F_ERR_MEAN, F_ERR_SUM, S_ITER, S_ITER_TOTAL, S_PC_COND, diverged
+from .diagnostics import F_COUNT, F_DT, F_ERR_MAX, F_ERR_MEAN, F_ERR_SUM, S_ITER, S_ITER_TOTAL, S_PC_COND, diverged
 from .kernels import kernel_grad, kernel_w
 from .params import BOUNDARY_PRESSURE, WALL_PRESSURE_FACTOR, FluidParams, is_fluid, wall_support_accel
 
@@ -62,6 +65,7 @@ def pcisph_correct_pressure(
     flags: wp.array[wp.int32],
     world: wp.array[wp.int32],
     rest_density: wp.array[float],
+    wall_grad: wp.array[wp.vec3],
     stats: wp.array[wp.float32],
     pressure: wp.array[float],
 ):
@@ -84,9 +88,14 @@ def pcisph_correct_pressure(
         rho += rho0 * gamma
     dt = stats[F_DT]
     m = mass[i]
-    delta = rho0 * rho0 / (2.0 * dt * dt * m * m * params.pc_lattice_grad2)
+    # density response to the particle's own pressure: the fluid (lattice) part and the wall's
+    gw = wall_grad[i]
+    response = dt * dt * (2.0 * m * m * params.pc_lattice_grad2 / (rho0 * rho0) + wp.dot(gw, gw))
+    delta = 1.0 / response
     pressure[i] = wp.max(pressure[i] + delta * (rho - rho0), 0.0)
-    wp.atomic_add(stats, F_ERR_SUM, wp.max(rho - rho0, 0.0) / rho0)
+    err = wp.max(rho - rho0, 0.0) / rho0
+    wp.atomic_add(stats, F_ERR_SUM, err)
+    wp.atomic_max(stats, F_ERR_MAX, err)
 
 
 @wp.kernel
@@ -137,7 +146,10 @@ def pcisph_check(params: FluidParams, status: wp.array[wp.int32], stats: wp.arra
     err = stats[F_ERR_SUM] / count
     stats[F_ERR_MEAN] = err
     stats[F_ERR_SUM] = 0.0
-    go = it < params.pc_min_iter or (err > params.pc_tolerance and it < params.pc_max_iter)
+    worst = stats[F_ERR_MAX]
+    stats[F_ERR_MAX] = 0.0
+    unconverged = err > params.pc_tolerance or worst > params.pc_max_error
+    go = it < params.pc_min_iter or (unconverged and it < params.pc_max_iter)
     if go and not diverged(status):
         status[S_PC_COND] = 1
     else:
@@ -166,7 +178,7 @@ class PCISPHPressure:
             wp.launch(
                 pcisph_correct_pressure, dim=n,
                 inputs=[s.params, s.colliders, body_q, s.grid.id, x, self.x_pred, model.particle_mass,
-                        model.particle_flags, model.particle_world, s.rest_density, s.stats, pressure],
+                        model.particle_flags, model.particle_world, s.rest_density, s.wall_grad, s.stats, pressure],
                 device=model.device,
             )
             wp.launch(

@@ -336,6 +336,42 @@ def advance_position(
             wp.atomic_add(status, S_LOST, 1)
 
 
+@wp.kernel
+def interpolate_fields(
+    params: FluidParams,
+    grid: wp.uint64,
+    x: wp.array[wp.vec3],
+    mass: wp.array[float],
+    flags: wp.array[wp.int32],
+    world: wp.array[wp.int32],
+    rest_density: wp.array[float],
+    density: wp.array[float],
+    pressure: wp.array[float],
+    points: wp.array[wp.vec3],
+    point_world: wp.array[wp.int32],
+    out: wp.array[wp.vec3],
+):
+    """Shepard interpolation at probe points: (pressure, density, kernel-weight sum) of the fluid there."""
+    k = wp.tid()
+    q = points[k]
+    num_p = float(0.0)
+    num_rho = float(0.0)
+    den = float(0.0)
+    query = wp.hash_grid_query(grid, q, params.h, point_world[k])
+    j = int(0)
+    while wp.hash_grid_query_next(query, j):
+        if not is_fluid(flags, rest_density, j):
+            continue
+        w = kernel_w(wp.length(q - x[j]), params.h, params.kernel) * mass[j] / density[j]
+        num_p += w * pressure[j]
+        num_rho += w * density[j]
+        den += w
+    if den > 0.0:
+        out[k] = wp.vec3(num_p / den, num_rho / den, den)
+    else:
+        out[k] = wp.vec3(0.0)
+
+
 class SolverSPH(SolverBase, CouplingInterface):
     """Smoothed-particle hydrodynamics for the fluid particles of a Newton :class:`~newton.Model`.
 
@@ -435,6 +471,7 @@ class SolverSPH(SolverBase, CouplingInterface):
         p.domain_lower = wp.vec3(*(self.domain[0] if self.domain else (0.0, 0.0, 0.0)))
         p.domain_upper = wp.vec3(*(self.domain[1] if self.domain else (0.0, 0.0, 0.0)))
         p.pc_tolerance = config.pcisph_tolerance
+        p.pc_max_error = config.pcisph_max_error
         p.pc_min_iter = config.pcisph_min_iterations
         p.pc_max_iter = config.pcisph_max_iterations
         p.pc_lattice_grad2 = grad2
@@ -551,6 +588,25 @@ class SolverSPH(SolverBase, CouplingInterface):
             inputs=[p, c, body_q, self.rest_density, world, v_move, self.status, self.stats, flags, x, v],
             device=device,
         )
+
+    def sample(self, state: newton.State, points, world: int = 0) -> np.ndarray:
+        """Probe the fluid at ``points`` (N x 3, in ``world``): Shepard-interpolated pressure [Pa] and density
+        [kg/m^3], and the kernel-weight sum (about 1 inside the fluid, 0 outside). Returns an N x 3 array.
+
+        Uses the neighbour grid of the last substep, so call it right after :meth:`step` (host side)."""
+        device = self.model.device
+        pts = wp.array(np.asarray(points, dtype=np.float32).reshape(-1, 3), dtype=wp.vec3, device=device)
+        pw = wp.full(pts.shape[0], world, dtype=wp.int32, device=device)
+        out = wp.zeros(pts.shape[0], dtype=wp.vec3, device=device)
+        self.neighbors.build(state.particle_q)
+        model = self.model
+        wp.launch(
+            interpolate_fields, dim=pts.shape[0],
+            inputs=[self.params, self.grid.id, state.particle_q, model.particle_mass, model.particle_flags,
+                    model.particle_world, self.rest_density, state.sph.density, state.sph.pressure, pts, pw, out],
+            device=device,
+        )
+        return out.numpy()
 
     # ------------------------------------------------------------------ diagnostics
     def diagnostics(self) -> dict:

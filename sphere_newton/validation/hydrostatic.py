@@ -20,12 +20,15 @@ def validate_hydrostatic(
 
     Density errors are |rho - rho0| / rho0 over particles with a full neighbourhood (deeper than one support
     radius below the free surface; wall neighbours included, since walls are part of the kernel support).
-    ``pressure_error_l2`` is the relative L2 norm of the time-averaged particle pressure against
-    ``rho g (H - z)`` over all fluid particles, with H the column's rest height (fluid volume / base area).
+    ``pressure_error_l2`` is the relative L2 norm of the SPH pressure field against ``rho g (H - z)``, with
+    H the column's rest height (fluid volume / base area): the field is the Shepard interpolant of the
+    particle pressures (:meth:`SolverSPH.sample`), evaluated at every fluid particle and averaged over
+    ``average_time``. ``pressure_error_l2_particles`` is the same norm of the raw per-particle pressures,
+    which also contains the particle-to-particle noise of the pressure solver.
     """
     if method == "pcisph":
         config.setdefault("dt_max", 2.0e-3)
-        config.setdefault("pcisph_tolerance", 2.0e-4)
+        config.setdefault("pcisph_tolerance", 5.0e-4)
     scene = make_scene("hydrostatic", particles=particles, method=method, device=device, **config)
     stepper = scene.stepper
     rho0 = 1000.0
@@ -34,6 +37,7 @@ def validate_hydrostatic(
     settle_frames = int(round(settle_time / stepper.frame_dt))
     avg_frames = max(1, int(round(average_time / stepper.frame_dt)))
     p_sum = None
+    field_sum = None
     rho_err_means, rho_err_maxs = [], []
     for frame in range(settle_frames + avg_frames):
         stepper.step()
@@ -45,15 +49,21 @@ def validate_hydrostatic(
         rho = scene.state.sph.density.numpy()
         p = scene.state.sph.pressure.numpy()
         p_sum = p.copy() if p_sum is None else p_sum + p
+        field = scene.fluid.sample(scene.state, x)[:, 0]
+        field_sum = field if field_sum is None else field_sum + field
         z = x[:, 2]
         interior = z < z.max() - scene.fluid.support_radius
         err = np.abs(rho[interior] / rho0 - 1.0)
         rho_err_means.append(float(err.mean()))
         rho_err_maxs.append(float(err.max()))
     x = scene.state.particle_q.numpy()
-    p_mean = p_sum / avg_frames
     p_exact = rho0 * g * np.clip(height - x[:, 2], 0.0, None)
-    l2 = float(np.linalg.norm(p_mean - p_exact) / np.linalg.norm(p_exact))
+    norm = np.linalg.norm(p_exact)
+    l2 = float(np.linalg.norm(field_sum / avg_frames - p_exact) / norm)
+    l2_particles = float(np.linalg.norm(p_sum / avg_frames - p_exact) / norm)
+    layer = np.round(x[:, 2] / scene.spacing - 0.5).astype(int)
+    profile = [(float(x[layer == k, 2].mean()), float(field_sum[layer == k].mean() / avg_frames),
+                float(p_exact[layer == k].mean())) for k in np.unique(layer)]
     diag = scene.fluid.diagnostics()
     result = {
         "case": "hydrostatic",
@@ -63,10 +73,14 @@ def validate_hydrostatic(
         "density_error_mean": float(np.mean(rho_err_means)),
         "density_error_max": float(np.max(rho_err_maxs)),
         "pressure_error_l2": l2,
+        "pressure_error_l2_particles": l2_particles,
         "particles_lost": diag["particles_lost"],
         "max_speed": diag["max_speed"],
         "substeps_last_frame": diag["substeps"],
         "iterations_last_substep": diag["iterations"],
+        "profile_z": [r[0] for r in profile],
+        "profile_pressure": [r[1] for r in profile],
+        "profile_pressure_exact": [r[2] for r in profile],
     }
     limit = THRESHOLDS[method]["density_error_mean"]
     result["passed"] = bool(
