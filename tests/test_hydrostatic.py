@@ -1,8 +1,6 @@
 # SPDX-License-Identifier: Apache-2.0
 """A settled column in a closed box: density and pressure against rho g (H - z)."""
 
-import pytest
-
 from sphere_newton.validation import validate_hydrostatic
 
 

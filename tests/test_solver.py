@@ -156,3 +156,14 @@ def test_registered_as_newton_solver():
     names = {ep.name for ep in entry_points(group="newton.solvers")}
     assert "SolverSPH" in names
     assert issubclass(SolverSPH, newton.solvers.SolverBase)
+
+
+@pytest.mark.parametrize("options", [{"kernel": "wendland_c2"}, {"viscosity": "xsph"}, {"viscosity": "none"}])
+def test_kernel_and_viscosity_options_hold_a_column(options):
+    scene = make_scene("hydrostatic", particles=256, device="cpu", **options)
+    for _ in range(20):  # 0.5 s
+        scene.stepper.step()
+    d = scene.fluid.diagnostics()
+    assert d["particles_lost"] == 0
+    assert d["density_error_mean"] < 0.01, d  # mean compression stays small
+    assert d["max_density_ratio"] < 1.03, d

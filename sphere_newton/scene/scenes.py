@@ -109,7 +109,7 @@ def build_cube(particles, config, device, worlds, capture) -> Scene:
 
     def add(b):
         add_box_container(b, box.center, box.size)
-        add_fluid_block(b, (0.25, 0.25, 0.45), (0.75, 0.75, 0.95), spacing)
+        add_fluid_block(b, (0.25, 0.25, 0.45), (0.75, 0.75, 0.95), spacing, kernel=config.kernel)
 
     builder = newton.ModelBuilder()
     SolverSPH.register_custom_attributes(builder)
@@ -124,7 +124,7 @@ def build_sphere(particles, config, device, worlds, capture) -> Scene:
 
     def add(b):
         add_sphere_container(b, ball.center, ball.size)
-        add_fluid_block(b, (0.25, 0.25, 0.25), (0.75, 0.75, 0.75), spacing)
+        add_fluid_block(b, (0.25, 0.25, 0.25), (0.75, 0.75, 0.75), spacing, kernel=config.kernel)
 
     builder = newton.ModelBuilder()
     SolverSPH.register_custom_attributes(builder)
@@ -143,7 +143,7 @@ def build_hydrostatic(particles, config, device, worlds, capture) -> Scene:
 
     def add(b):
         add_box_container(b, box.center, box.size)
-        add_fluid_block(b, (0.0, 0.0, 0.0), (width, width, height), spacing)
+        add_fluid_block(b, (0.0, 0.0, 0.0), (width, width, height), spacing, kernel=config.kernel)
 
     builder = newton.ModelBuilder()
     SolverSPH.register_custom_attributes(builder)
@@ -165,7 +165,7 @@ def build_dambreak(particles, config, device, worlds, capture) -> Scene:
 
     def add(b):
         add_box_container(b, tank.center, tank.size)
-        add_fluid_block(b, (0.0, 0.0, 0.0), (a, depth, 2.0 * a), spacing)
+        add_fluid_block(b, (0.0, 0.0, 0.0), (a, depth, 2.0 * a), spacing, kernel=config.kernel)
 
     builder = newton.ModelBuilder()
     SolverSPH.register_custom_attributes(builder)

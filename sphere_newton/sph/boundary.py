@@ -12,10 +12,11 @@ the density ``rho0 * gamma`` with ``gamma`` the part of its kernel support beyon
 container), and the pressure force ``-p_i/rho_i^2 rho0 grad gamma``, the exact gradient of that density
 term (so walls conserve energy). The wall distance is shifted (:func:`~sphere_newton.sph.kernels.wall_offset`)
 so a lattice resting on a wall is at rest density, and stretched about the first particle layer
-(:func:`~sphere_newton.sph.kernels.wall_stretch`) so the wall pushes as hard as the mirrored fluid would. Walls also carry the hydrostatic part of the wall
-pressure, ``p_wall(y) = p_i + rho_i g . (y - x_i)`` (Adami et al. 2012): the force ``-(rho0/rho_i) M_wall g``
-with ``M_wall`` the wall's share of the gradient normalisation (:func:`wall_moment_table`), weighted by
-``min(1, p_i / (rho_i |g| h))`` so it acts only where the fluid carries pressure. Other shapes are treated as their tangent plane at the nearest point.
+(:func:`~sphere_newton.sph.kernels.wall_stretch`) so the wall pushes as hard as the mirrored fluid would.
+Walls also carry the hydrostatic part of the wall pressure, ``p_wall(y) = p_i + rho_i g . (y - x_i)``
+(Adami et al. 2012): the force ``-(rho0/rho_i) M_wall g`` with ``M_wall`` the wall's share of the gradient
+normalisation (:func:`wall_moment_table`), weighted by ``min(1, p_i / (rho_i |g| h))`` so it acts only where
+the fluid carries pressure. Other shapes are treated as their tangent plane at the nearest point.
 """
 
 from __future__ import annotations

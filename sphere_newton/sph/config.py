@@ -129,7 +129,7 @@ class SPHConfig:
                 value = getattr(self, name)
                 if len(value) != 3 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in value):
                     raise ValueError(f"SPHConfig.{name} must be three finite numbers; got {value!r}")
-            if any(lo >= hi for lo, hi in zip(self.domain_lower, self.domain_upper)):
+            if any(lo >= hi for lo, hi in zip(self.domain_lower, self.domain_upper, strict=True)):
                 raise ValueError(
                     f"SPHConfig.domain_lower must be below domain_upper on every axis; "
                     f"got {self.domain_lower} and {self.domain_upper}"

@@ -442,7 +442,7 @@ class SolverSPH(SolverBase, CouplingInterface):
             heights = x @ up
             bottom = heights.min()
             if self.domain is not None:
-                corners = np.array(np.meshgrid(*zip(self.domain[0], self.domain[1]))).T.reshape(-1, 3)
+                corners = np.array(np.meshgrid(*zip(self.domain[0], self.domain[1], strict=True))).T.reshape(-1, 3)
                 bottom = min(bottom, float((corners @ up).min()))
             fall = max(float(heights.max() - bottom), self.spacing)
             c0 = 10.0 * math.sqrt(2.0 * gmag * fall)
