@@ -202,7 +202,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(
         f"{args.scene} ({args.method}, {scene.model.device}, {args.worlds} world{'s' if args.worlds > 1 else ''}): "
         f"{done} frames, {scene.fluid.fluid_count} particles, {done * frame_dt:.4g} s simulated, "
-        f"wall {wall:.3f} s (stepping {stepping:.3f} s), {rate:.3g} steps/s, {lost} particles lost"
+        f"wall {wall:.3f} s (stepping {stepping:.3f} s), {rate:.3g} frames/s, {lost} particles lost"
     )
     if args.benchmark:
         # the first frame carries kernel loading and graph capture; leave it out when there is more than one

@@ -65,6 +65,7 @@ from .wcsph import tait_pressure, wcsph_forces
 @wp.kernel
 def begin_step(dt: float, status: wp.array[wp.int32], stats: wp.array[wp.float32]):
     stats[F_REMAINING] = dt
+    stats[F_VMAX] = 0.0
     status[S_STEP_SUBSTEPS] = 0
     status[S_ITER_TOTAL] = 0
     if dt > 0.0 and not diverged(status):
@@ -289,20 +290,29 @@ def advance_position(
     body_q: wp.array[wp.transform],
     rest_density: wp.array[float],
     world: wp.array[wp.int32],
-    v_new: wp.array[wp.vec3],
+    accel: wp.array[wp.vec3],
+    accel_p: wp.array[wp.vec3],
+    v_smoothed: wp.array[wp.vec3],
+    use_smoothed: int,
     status: wp.array[wp.int32],
     stats: wp.array[wp.float32],
     flags: wp.array[wp.int32],
     x: wp.array[wp.vec3],
     v: wp.array[wp.vec3],
 ):
-    """Move the particles, keep them out of colliders, count the ones that leave the domain, and flag
-    NaNs and speed blow-ups (a flagged substep writes nothing, so the state never holds NaNs)."""
+    """Update velocities (``v + dt a``, or the XSPH-smoothed ones) and positions, keep particles out of
+    colliders, count the ones that leave the domain, and flag NaNs and speed blow-ups (a flagged substep
+    writes nothing, so the state never holds NaNs). Also reduces the largest speed for the next CFL step."""
     i = wp.tid()
     if not is_fluid(flags, rest_density, i) or diverged(status):
         return
-    vi = v_new[i]
-    xi = x[i] + stats[F_DT] * vi
+    dt = stats[F_DT]
+    vi = wp.vec3(0.0)
+    if use_smoothed != 0:
+        vi = v_smoothed[i]
+    else:
+        vi = v[i] + dt * (accel[i] + accel_p[i])
+    xi = x[i] + dt * vi
     if not (vec_finite(xi) and vec_finite(vi)):
         flag_divergence(status, stats, S_NAN, 0.0)
         return
@@ -328,6 +338,7 @@ def advance_position(
                 vi -= vn * n
     x[i] = xi
     v[i] = vi
+    wp.atomic_max(stats, F_VMAX, wp.length(vi))
     if params.has_domain != 0:
         lo = params.domain_lower
         hi = params.domain_upper
@@ -482,8 +493,9 @@ class SolverSPH(SolverBase, CouplingInterface):
         self.grid = self.neighbors.grid
         self.accel = wp.zeros(m, dtype=wp.vec3, device=device)
         self.accel_p = wp.zeros(m, dtype=wp.vec3, device=device)
-        self.v_new = wp.zeros(m, dtype=wp.vec3, device=device)
-        self.v_smooth = wp.zeros(m, dtype=wp.vec3, device=device) if config.viscosity == "xsph" else None
+        xsph = config.viscosity == "xsph"
+        self.v_new = wp.zeros(m if xsph else 1, dtype=wp.vec3, device=device)
+        self.v_smooth = wp.zeros(m, dtype=wp.vec3, device=device) if xsph else None
         self.wall_grad = wp.zeros(m, dtype=wp.vec3, device=device)
         self.wall_support = wp.zeros(m, dtype=wp.vec3, device=device)
         status = np.zeros(STATUS_SIZE, np.int32)
@@ -536,6 +548,9 @@ class SolverSPH(SolverBase, CouplingInterface):
             wp.copy(state_out.particle_qd, state_in.particle_qd)
         body_q = state_in.body_q if state_in.body_q is not None else wp.zeros(1, dtype=wp.transform, device=device)
         wp.launch(begin_step, dim=1, inputs=[float(dt), self.status, self.stats], device=device)
+        # the largest speed for the first substep's CFL step; later substeps get it from advance_position
+        wp.launch(reduce_speed, dim=model.particle_count,
+                  inputs=[state_out.particle_qd, model.particle_flags, self.rest_density, self.stats], device=device)
         wp.capture_while(self.status_cond, self._substep, state=state_out, body_q=body_q, dt=float(dt))
         self._steps += 1
         if not device.is_capturing and self._steps % self.config.check_interval == 0:
@@ -549,7 +564,6 @@ class SolverSPH(SolverBase, CouplingInterface):
         density, pressure = state.sph.density, state.sph.pressure
         p, c = self.params, self.colliders
         flags, world, mass = model.particle_flags, model.particle_world, model.particle_mass
-        wp.launch(reduce_speed, dim=n, inputs=[v, flags, self.rest_density, self.stats], device=device)
         wp.launch(choose_dt, dim=1, inputs=[p, dt, self.gravity_magnitude, self.status, self.stats], device=device)
         self.neighbors.build(x)
         grid = self.grid.id
@@ -575,17 +589,18 @@ class SolverSPH(SolverBase, CouplingInterface):
                 device=device,
             )
             accel_p = self.pressure_solver.solve(x, v, pressure, body_q)
-        wp.launch(advance_velocity, dim=n, inputs=[flags, self.rest_density, self.stats, self.accel, accel_p, v,
-                                                   self.v_new], device=device)
-        v_move = self.v_new
+        use_smoothed = 0
         if self.v_smooth is not None:
+            wp.launch(advance_velocity, dim=n,
+                      inputs=[flags, self.rest_density, self.stats, self.accel, accel_p, v, self.v_new], device=device)
             wp.launch(xsph_smooth, dim=n,
                       inputs=[p, grid, x, self.v_new, mass, flags, world, self.rest_density, density, self.v_smooth],
                       device=device)
-            v_move = self.v_smooth
+            use_smoothed = 1
         wp.launch(
             advance_position, dim=n,
-            inputs=[p, c, body_q, self.rest_density, world, v_move, self.status, self.stats, flags, x, v],
+            inputs=[p, c, body_q, self.rest_density, world, self.accel, accel_p, self.v_smooth if use_smoothed else self.v_new,
+                    use_smoothed, self.status, self.stats, flags, x, v],
             device=device,
         )
 
