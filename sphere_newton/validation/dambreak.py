@@ -18,16 +18,12 @@ VISCOSITY_ALPHA = 0.1
 
 
 def validation_data_dir() -> Path:
-    """``$SPHERE_VALIDATION_DATA``, else ``../shared/validation_data`` next to the repository, else the
-    copy shipped in the package (``sphere_newton/validation/data``)."""
+    """``$SPHERE_VALIDATION_DATA`` if set, else the copy shipped in the package
+    (``sphere_newton/validation/data``, taken unchanged from the project's shared validation data)."""
     env = os.environ.get("SPHERE_VALIDATION_DATA")
     if env:
         return Path(env)
-    here = Path(__file__).resolve()
-    shared = here.parents[2].parent / "shared" / "validation_data"
-    if shared.is_dir():
-        return shared
-    return here.parent / "data"
+    return Path(__file__).resolve().parent / "data"
 
 
 def _read_table(path: Path) -> np.ndarray:
