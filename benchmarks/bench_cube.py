@@ -87,7 +87,11 @@ def main(argv=None) -> int:
     rows = []
     for method in args.methods.split(","):
         for capture in (False, True):
-            r = bench(method, args.particles, device, capture, args.frames, args.warmup)
+            try:
+                r = bench(method, args.particles, device, capture, args.frames, args.warmup)
+            except Exception as e:  # report and go on with the other variants
+                print(f"{method} capture={capture}: failed: {type(e).__name__}: {e}", flush=True)
+                continue
             rows.append(r)
             print(f"{r['card']:>24} {method:>7} {r['variant']:>15} {r['particles']:>8} particles "
                   f"{r['steps_per_second']:10.1f} steps/s {r['particle_steps_per_second'] / 1e9:7.3f} G p-steps/s "
@@ -96,6 +100,8 @@ def main(argv=None) -> int:
           f"{SEED_STEPS_PER_SECOND:10.1f} steps/s")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if not rows:
+        return 1
     with open(out / "performance_cube.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()

@@ -167,3 +167,23 @@ def test_kernel_and_viscosity_options_hold_a_column(options):
     assert d["particles_lost"] == 0
     assert d["density_error_mean"] < 0.01, d  # mean compression stays small
     assert d["max_density_ratio"] < 1.03, d
+
+
+def test_unrolled_captured_step_equals_unrolled_step():
+    """The CUDA capture path (a fixed number of unrolled substeps), exercised on the CPU."""
+    ref = make_scene("hydrostatic", particles=256, device="cpu")
+    cap = make_scene("hydrostatic", particles=256, device="cpu", capture=True)
+    probe = make_scene("hydrostatic", particles=256, device="cpu")
+    probe.stepper.step()  # adaptive: how many substeps a frame takes
+    n = probe.fluid.diagnostics()["substeps"]
+    ref.fluid.fixed_substeps = cap.fluid.fixed_substeps = n + 5
+    for _ in range(3):
+        ref.stepper.step()
+        cap.stepper.step()
+    np.testing.assert_allclose(cap.state.particle_q.numpy(), ref.state.particle_q.numpy(), atol=1e-6)
+    d = ref.fluid.diagnostics()
+    assert d["substeps"] == n + 5 and abs(d["sim_time"] - 3 * ref.frame_dt) < 1e-6
+    # too few substeps for the CFL limit is reported, not hidden
+    ref.fluid.fixed_substeps = n - 3
+    ref.stepper.step()
+    assert ref.fluid.diagnostics()["substeps_needed"] > n - 3

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 
 import warp as wp
@@ -51,9 +52,15 @@ class SceneStepper:
         self.graph = cap.graph
 
     def step(self) -> None:
-        """Advance one frame; raises :class:`~sphere_newton.sph.SimulationDivergedError` on blow-up."""
+        """Advance one frame; raises :class:`~sphere_newton.sph.SimulationDivergedError` on blow-up.
+
+        On CUDA a captured frame unrolls the fluid's substeps (``SolverSPH.fixed_substeps``, 25% above what
+        the last frame needed, Warp 1.19 cannot rebuild a hash grid inside a captured device loop there); the
+        first frame runs uncaptured to measure it, and the graph is captured again when the CFL limit asks
+        for more substeps. On CPU the device loop itself is captured."""
         t0 = time.perf_counter()
-        if self.capture:
+        unroll = self.capture and self.model.device.is_cuda and self.fluid is not None
+        if self.capture and not (unroll and self.fluid.fixed_substeps is None):
             if self.graph is None:
                 self._capture()
             wp.capture_launch(self.graph)
@@ -64,3 +71,9 @@ class SceneStepper:
         self.frame += 1
         for solver in self.solvers:
             solver.raise_if_diverged()
+        if unroll:
+            d = self.fluid.diagnostics()
+            wanted = max(d["substeps"], d["substeps_needed"])
+            if self.fluid.fixed_substeps is None or d["substeps_needed"] > self.fluid.fixed_substeps:
+                self.fluid.fixed_substeps = int(math.ceil(1.25 * wanted)) + 1
+                self.graph = None

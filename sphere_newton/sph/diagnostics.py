@@ -18,7 +18,8 @@ S_BAD_SUBSTEP = wp.constant(8)  # first substep at which a divergence was seen
 S_ITER = wp.constant(9)  # pressure iterations of the last substep
 S_STEP_SUBSTEPS = wp.constant(10)  # substeps of the last step() call
 S_ITER_TOTAL = wp.constant(11)  # pressure iterations summed over the last step() call
-STATUS_SIZE = 12
+S_NEEDED = wp.constant(12)  # unrolled steps: substeps the CFL limit asked for (see SolverSPH.fixed_substeps)
+STATUS_SIZE = 13
 
 # float32 statistics slots
 F_VMAX = wp.constant(0)

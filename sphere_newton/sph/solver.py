@@ -34,6 +34,7 @@ from .diagnostics import (
     S_ITER,
     S_ITER_TOTAL,
     S_LOST,
+    S_NEEDED,
     S_NAN,
     S_SPEED,
     S_STEP_SUBSTEPS,
@@ -68,6 +69,7 @@ def begin_step(dt: float, status: wp.array[wp.int32], stats: wp.array[wp.float32
     stats[F_VMAX] = 0.0
     status[S_STEP_SUBSTEPS] = 0
     status[S_ITER_TOTAL] = 0
+    status[S_NEEDED] = 0
     if dt > 0.0 and not diverged(status):
         status[S_COND] = 1
     else:
@@ -85,10 +87,16 @@ def reduce_speed(
 
 @wp.kernel
 def choose_dt(
-    params: FluidParams, dt_fixed: float, gravity_mag: float, status: wp.array[wp.int32], stats: wp.array[wp.float32]
+    params: FluidParams,
+    dt_fixed: float,
+    gravity_mag: float,
+    fixed_left: int,
+    status: wp.array[wp.int32],
+    stats: wp.array[wp.float32],
 ):
     """Pick the substep: CFL ``lambda l / (c0 + v_max)`` (WCSPH) or ``lambda l / v_max`` (PCISPH), the force
-    criterion ``0.25 sqrt(l / a_max)``, ``dt_max``; then split what is left of the step evenly."""
+    criterion ``0.25 sqrt(l / a_max)``, ``dt_max``; then split what is left of the step evenly (or, for an
+    unrolled step, into the ``fixed_left`` substeps still to come)."""
     vmax = stats[F_VMAX]
     amax = wp.max(stats[F_AMAX], gravity_mag)
     ell = params.spacing
@@ -107,11 +115,22 @@ def choose_dt(
             stats[F_DT] = 0.0
             status[S_COND] = 0
             return
-        n = wp.ceil(remaining / dt)
-        dt = remaining / wp.max(n, 1.0)
-        remaining = remaining - dt
-        if n <= 1.0:
-            remaining = 0.0
+        if fixed_left > 0:
+            # unrolled step of a fixed substep count: equal parts; record if the CFL step wanted more
+            even = remaining / float(fixed_left)
+            if even > dt * 1.001:
+                need = status[S_STEP_SUBSTEPS] + int(wp.ceil(remaining / dt))
+                wp.atomic_max(status, S_NEEDED, need)
+            dt = even
+            remaining = remaining - dt
+            if fixed_left == 1:
+                remaining = 0.0
+        else:
+            n = wp.ceil(remaining / dt)
+            dt = remaining / wp.max(n, 1.0)
+            remaining = remaining - dt
+            if n <= 1.0:
+                remaining = 0.0
     else:
         dt = dt_fixed
         remaining = 0.0
@@ -498,6 +517,7 @@ class SolverSPH(SolverBase, CouplingInterface):
         self.v_smooth = wp.zeros(m, dtype=wp.vec3, device=device) if xsph else None
         self.wall_grad = wp.zeros(m, dtype=wp.vec3, device=device)
         self.wall_support = wp.zeros(m, dtype=wp.vec3, device=device)
+        self._no_bodies = wp.zeros(1, dtype=wp.transform, device=device)  # no allocation inside a step
         status = np.zeros(STATUS_SIZE, np.int32)
         status[S_BAD_SUBSTEP] = NO_SUBSTEP
         self.status = wp.array(status, dtype=wp.int32, device=device)
@@ -506,6 +526,11 @@ class SolverSPH(SolverBase, CouplingInterface):
         self.status_pc_cond = self.status[1:2]
         self.pressure_solver = PCISPHPressure(self) if config.method == "pcisph" else None
         self._steps = 0
+        self.fixed_substeps: int | None = None
+        """If set, ``step`` runs exactly this many equal substeps, unrolled, instead of the device loop.
+        Needed to capture a step in a CUDA graph with Warp 1.19, which cannot rebuild a ``HashGrid`` inside
+        ``wp.capture_while`` on CUDA; ``diagnostics()["substeps_needed"]`` tells when the CFL limit asked
+        for more (the step is still taken, in this many parts), and :class:`SceneStepper` then re-captures."""
 
     # ------------------------------------------------------------------ Newton API
     @classmethod
@@ -546,17 +571,21 @@ class SolverSPH(SolverBase, CouplingInterface):
         if state_out is not state_in:
             wp.copy(state_out.particle_q, state_in.particle_q)
             wp.copy(state_out.particle_qd, state_in.particle_qd)
-        body_q = state_in.body_q if state_in.body_q is not None else wp.zeros(1, dtype=wp.transform, device=device)
+        body_q = state_in.body_q if state_in.body_q is not None else self._no_bodies
         wp.launch(begin_step, dim=1, inputs=[float(dt), self.status, self.stats], device=device)
         # the largest speed for the first substep's CFL step; later substeps get it from advance_position
         wp.launch(reduce_speed, dim=model.particle_count,
                   inputs=[state_out.particle_qd, model.particle_flags, self.rest_density, self.stats], device=device)
-        wp.capture_while(self.status_cond, self._substep, state=state_out, body_q=body_q, dt=float(dt))
+        if self.fixed_substeps:
+            for k in range(self.fixed_substeps):
+                self._substep(state_out, body_q, float(dt), self.fixed_substeps - k)
+        else:
+            wp.capture_while(self.status_cond, self._substep, state=state_out, body_q=body_q, dt=float(dt))
         self._steps += 1
         if not device.is_capturing and self._steps % self.config.check_interval == 0:
             self.raise_if_diverged()
 
-    def _substep(self, state: newton.State, body_q: wp.array, dt: float) -> None:
+    def _substep(self, state: newton.State, body_q: wp.array, dt: float, fixed_left: int = 0) -> None:
         model = self.model
         device = model.device
         n = model.particle_count
@@ -564,7 +593,8 @@ class SolverSPH(SolverBase, CouplingInterface):
         density, pressure = state.sph.density, state.sph.pressure
         p, c = self.params, self.colliders
         flags, world, mass = model.particle_flags, model.particle_world, model.particle_mass
-        wp.launch(choose_dt, dim=1, inputs=[p, dt, self.gravity_magnitude, self.status, self.stats], device=device)
+        wp.launch(choose_dt, dim=1, inputs=[p, dt, self.gravity_magnitude, fixed_left, self.status, self.stats],
+                  device=device)
         self.neighbors.build(x)
         grid = self.grid.id
         wp.launch(
@@ -632,6 +662,7 @@ class SolverSPH(SolverBase, CouplingInterface):
         return {
             "substeps": int(status[S_STEP_SUBSTEPS]),
             "substeps_total": int(status[S_SUBSTEP]),
+            "substeps_needed": int(status[S_NEEDED]),
             "iterations": int(status[S_ITER]),
             "iterations_step": int(status[S_ITER_TOTAL]),
             "dt": float(stats[F_DT]),
