@@ -16,6 +16,7 @@ from .boundary import Colliders, build_colliders, sample_colliders
 from .config import SPHConfig
 from .diagnostics import (
     F_AMAX,
+    F_BAD_VALUE,
     F_COUNT,
     F_DT,
     F_DT_CFL,
@@ -36,6 +37,7 @@ from .diagnostics import (
     S_LOST,
     S_NEEDED,
     S_NAN,
+    S_PC_COND,
     S_SPEED,
     S_STEP_SUBSTEPS,
     S_SUBSTEP,
@@ -523,7 +525,7 @@ class SolverSPH(SolverBase, CouplingInterface):
         self.status = wp.array(status, dtype=wp.int32, device=device)
         self.stats = wp.zeros(STATS_SIZE, dtype=wp.float32, device=device)
         self.status_cond = self.status[S_COND : S_COND + 1]
-        self.status_pc_cond = self.status[1:2]
+        self.status_pc_cond = self.status[S_PC_COND : S_PC_COND + 1]
         self.pressure_solver = PCISPHPressure(self) if config.method == "pcisph" else None
         self._steps = 0
         self.fixed_substeps: int | None = None
@@ -610,7 +612,7 @@ class SolverSPH(SolverBase, CouplingInterface):
                         self.wall_support, model.gravity, self.stats, self.accel],
                 device=device,
             )
-            accel_p = self.accel_p
+            accel_p = self.accel_p  # stays zero: WCSPH's pressure force is part of accel
         else:
             wp.launch(
                 nonpressure_forces, dim=n,
@@ -627,10 +629,11 @@ class SolverSPH(SolverBase, CouplingInterface):
                       inputs=[p, grid, x, self.v_new, mass, flags, world, self.rest_density, density, self.v_smooth],
                       device=device)
             use_smoothed = 1
+        v_smoothed = self.v_smooth if use_smoothed else self.v_new
         wp.launch(
             advance_position, dim=n,
-            inputs=[p, c, body_q, self.rest_density, world, self.accel, accel_p, self.v_smooth if use_smoothed else self.v_new,
-                    use_smoothed, self.status, self.stats, flags, x, v],
+            inputs=[p, c, body_q, self.rest_density, world, self.accel, accel_p, v_smoothed, use_smoothed,
+                    self.status, self.stats, flags, x, v],
             device=device,
         )
 
@@ -694,7 +697,7 @@ class SolverSPH(SolverBase, CouplingInterface):
         if status[S_DT]:
             causes.append(f"CFL time step below dt_min = {self.config.dt_min:g} s")
         if causes:
-            value = float(self.stats.numpy()[7])
+            value = float(self.stats.numpy()[F_BAD_VALUE])
             raise SimulationDivergedError(int(status[S_BAD_SUBSTEP]), "; ".join(causes), f"offending value {value:.4g}")
 
     def _container_domain(self, model: newton.Model, margin: float):
