@@ -2,6 +2,7 @@
 """The command line: scenes, a recorded run with a timeline, validate --json."""
 
 import json
+import re
 
 import rerun.chunk as rrc
 
@@ -21,7 +22,8 @@ def test_run_records_rerun_timeline(tmp_path):
                  "--out", str(out)]) == 0
     summary = rrc.RrdReader(out).store().summary()
     fluid = [line for line in summary.splitlines() if line.startswith("/fluid ")]
-    assert len(fluid) >= 4  # one chunk a frame
+    rows = sum(int(re.search(r"rows=(\d+)", line).group(1)) for line in fluid)
+    assert rows == 5  # frames 0..4, however Rerun batches them into chunks
     assert all("'frame'" in line and "'sim_time'" in line for line in fluid)
     assert "/containers/0" in summary
     for metric in ("density_error", "max_speed", "dt", "step_time"):
