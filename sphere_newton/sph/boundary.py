@@ -275,7 +275,7 @@ def build_colliders(model: newton.Model, kernel: str) -> Colliders:
         keep.append(s)
     idx = np.asarray(keep, dtype=np.int32)
 
-    def pick(arr, dtype, fallback_shape):
+    def pick(arr, dtype):
         if len(idx) == 0:
             return wp.zeros(1, dtype=dtype, device=device)
         return wp.array(arr.numpy()[idx], dtype=dtype, device=device)
@@ -283,12 +283,12 @@ def build_colliders(model: newton.Model, kernel: str) -> Colliders:
     c = Colliders()
     c.count = len(idx)
     c.index = wp.array(idx if len(idx) else np.zeros(1, np.int32), dtype=wp.int32, device=device)
-    c.geo_type = pick(model.shape_type, wp.int32, ())
-    c.transform = pick(model.shape_transform, wp.transform, ())
-    c.body = pick(model.shape_body, wp.int32, ())
-    c.scale = pick(model.shape_scale, wp.vec3, ())
-    c.source = pick(model.shape_source_ptr, wp.uint64, ())
-    c.world = pick(model.shape_world, wp.int32, ())
+    c.geo_type = pick(model.shape_type, wp.int32)
+    c.transform = pick(model.shape_transform, wp.transform)
+    c.body = pick(model.shape_body, wp.int32)
+    c.scale = pick(model.shape_scale, wp.vec3)
+    c.source = pick(model.shape_source_ptr, wp.uint64)
+    c.world = pick(model.shape_world, wp.int32)
     c.container = wp.array(container_all[idx] if len(idx) else np.zeros(1, np.int32), dtype=wp.int32, device=device)
     table = _wall_table(kernel)
     c.wall_table = wp.array(table[0].reshape(-1, 4).astype(np.float32), dtype=wp.vec4, device=device)

@@ -11,7 +11,6 @@ from .kernels import kernel_w
 
 ACTIVE = wp.constant(int(newton.ParticleFlags.ACTIVE))
 METHOD_WCSPH = wp.constant(0)
-METHOD_PCISPH = wp.constant(1)
 METHOD_IDS = {"wcsph": 0, "pcisph": 1}
 BOUNDARY_PRESSURE = wp.constant(0)
 BOUNDARY_SIMPLE = wp.constant(1)

@@ -17,8 +17,6 @@ import warp as wp
 from .kernels import kernel_grad, kernel_w
 
 VISC_ARTIFICIAL = wp.constant(0)
-VISC_XSPH = wp.constant(1)
-VISC_NONE = wp.constant(2)
 VISCOSITY_IDS = {"artificial": 0, "xsph": 1, "none": 2}
 
 
