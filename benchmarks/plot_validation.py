@@ -20,7 +20,7 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from sphere_newton.validation.dambreak import SURGE_TABLE, _read_table, validation_data_dir  # noqa: E402
+from sphere_newton.validation.dambreak import surge_table, validation_data_dir  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -33,7 +33,7 @@ def main(argv=None) -> int:
 
     # dam break: front against Martin & Moyce
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    table = _read_table(validation_data_dir() / SURGE_TABLE)
+    table = surge_table()
     ax.plot(table[:, 0], table[:, 1], "ko", label="Martin & Moyce 1952, Table 2 (a = 2.25 in)")
     fig3 = validation_data_dir() / "martin_moyce_1952/martin_moyce_1952_surge_fig3_digitised.csv"
     rows = [r for r in csv.reader(line for line in fig3.read_text().splitlines() if not line.startswith("#"))][1:]

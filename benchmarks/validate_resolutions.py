@@ -34,6 +34,7 @@ def main(argv=None) -> int:
     p.add_argument("--device", default=None)
     p.add_argument("--out", default="docs/validation_runs.json")
     p.add_argument("--runs", default=None, help="comma list of case:method:particles (default: the full set)")
+    p.add_argument("--config", default="", help="SPHConfig overrides for every run, e.g. viscosity_alpha=0.02")
     args = p.parse_args(argv)
     device = args.device or str(wp.get_device())
     d = wp.get_device(device)
@@ -41,15 +42,17 @@ def main(argv=None) -> int:
     runs = DEFAULT_RUNS
     if args.runs:
         runs = [(c, m, int(n)) for c, m, n in (r.split(":") for r in args.runs.split(","))]
+    overrides = {k: float(v) for k, v in (kv.split("=") for kv in args.config.split(",") if kv)}
     out = Path(args.out)
     records = json.loads(out.read_text()) if out.exists() else []
     for case, method, particles in runs:
         t0 = time.perf_counter()
         try:
-            r = CASES[case](method=method, particles=particles, device=device)
+            r = CASES[case](method=method, particles=particles, device=device, **overrides)
         except Exception as e:  # a diverged run is a result too
             r = {"case": case, "method": method, "passed": False, "error": str(e)}
-        r.update({"card": card, "requested_particles": particles, "wall_seconds": time.perf_counter() - t0,
+        r.update({"card": card, "requested_particles": particles, "config": overrides,
+                  "wall_seconds": time.perf_counter() - t0,
                   "command": "python benchmarks/validate_resolutions.py " + " ".join(sys.argv[1:])})
         records.append(r)
         keys = [k for k in ("density_error_mean", "pressure_error_l2", "surge_front_error_mean") if k in r]

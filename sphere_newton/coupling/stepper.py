@@ -36,7 +36,6 @@ class SceneStepper:
         self.step_time = 0.0  # wall-clock seconds of the last frame
         self.graph = None
         self.capture = capture
-        self._check_interval = 1
 
     @property
     def solvers(self) -> list:

@@ -88,18 +88,18 @@ def make_scene(
     )
 
 
-def _finish(name, builder, config, spacing, containers, frame_dt, device, capture, info=None) -> Scene:
-    model = builder.finalize(device=device)
-    fluid = SolverSPH(model, config)
-    stepper = SceneStepper(model, fluid=fluid, frame_dt=frame_dt, capture=capture)
-    return Scene(name, model, fluid, stepper, spacing, containers, info or {})
-
-
-def _worlds(builder: newton.ModelBuilder, worlds: int, add: Callable[[newton.ModelBuilder], None]) -> None:
+def _build(name, add, worlds, config, spacing, containers, frame_dt, device, capture, info=None) -> Scene:
+    """Build ``worlds`` copies of what ``add(builder)`` adds, then the model, the fluid solver and the stepper."""
+    builder = newton.ModelBuilder()
+    SolverSPH.register_custom_attributes(builder)
     for _ in range(worlds):
         builder.begin_world()
         add(builder)
         builder.end_world()
+    model = builder.finalize(device=device)
+    fluid = SolverSPH(model, config)
+    stepper = SceneStepper(model, fluid=fluid, frame_dt=frame_dt, capture=capture)
+    return Scene(name, model, fluid, stepper, spacing, containers, info or {})
 
 
 @register_scene("cube", "seed Cube: a 0.5 m cube of water falls into a 1 m cubic container", 125_000)
@@ -111,10 +111,7 @@ def build_cube(particles, config, device, worlds, capture) -> Scene:
         add_box_container(b, box.center, box.size)
         add_fluid_block(b, (0.25, 0.25, 0.45), (0.75, 0.75, 0.95), spacing, kernel=config.kernel)
 
-    builder = newton.ModelBuilder()
-    SolverSPH.register_custom_attributes(builder)
-    _worlds(builder, worlds, add)
-    return _finish("cube", builder, config, spacing, [box], 1.0 / 60.0, device, capture)
+    return _build("cube", add, worlds, config, spacing, [box], 1.0 / 60.0, device, capture)
 
 
 @register_scene("sphere", "seed Sphere: a 0.5 m cube of water falls inside a 1 m spherical container", 125_000)
@@ -126,10 +123,7 @@ def build_sphere(particles, config, device, worlds, capture) -> Scene:
         add_sphere_container(b, ball.center, ball.size)
         add_fluid_block(b, (0.25, 0.25, 0.25), (0.75, 0.75, 0.75), spacing, kernel=config.kernel)
 
-    builder = newton.ModelBuilder()
-    SolverSPH.register_custom_attributes(builder)
-    _worlds(builder, worlds, add)
-    return _finish("sphere", builder, config, spacing, [ball], 1.0 / 60.0, device, capture)
+    return _build("sphere", add, worlds, config, spacing, [ball], 1.0 / 60.0, device, capture)
 
 
 @register_scene("hydrostatic", "a water column at rest in a closed box (validation)", 1024)
@@ -145,11 +139,8 @@ def build_hydrostatic(particles, config, device, worlds, capture) -> Scene:
         add_box_container(b, box.center, box.size)
         add_fluid_block(b, (0.0, 0.0, 0.0), (width, width, height), spacing, kernel=config.kernel)
 
-    builder = newton.ModelBuilder()
-    SolverSPH.register_custom_attributes(builder)
-    _worlds(builder, worlds, add)
-    return _finish("hydrostatic", builder, config, spacing, [box], 1.0 / 40.0, device, capture,
-                   {"height": height, "width": width})
+    return _build("hydrostatic", add, worlds, config, spacing, [box], 1.0 / 40.0, device, capture,
+                  {"height": height, "width": width})
 
 
 @register_scene("dambreak", "Martin & Moyce 1952 dam break: a column a x 2a collapses (quasi-2D slab)", 2000)
@@ -167,8 +158,5 @@ def build_dambreak(particles, config, device, worlds, capture) -> Scene:
         add_box_container(b, tank.center, tank.size)
         add_fluid_block(b, (0.0, 0.0, 0.0), (a, depth, 2.0 * a), spacing, kernel=config.kernel)
 
-    builder = newton.ModelBuilder()
-    SolverSPH.register_custom_attributes(builder)
-    _worlds(builder, worlds, add)
     frame_dt = 0.1 / math.sqrt(2.0 * 9.81 / a)  # 0.1 in Martin & Moyce's time T = t sqrt(2g/a)
-    return _finish("dambreak", builder, config, spacing, [tank], frame_dt, device, capture, {"a": a})
+    return _build("dambreak", add, worlds, config, spacing, [tank], frame_dt, device, capture, {"a": a})

@@ -44,7 +44,6 @@ class Colliders:
     """Newton shape arrays that the fluid treats as boundaries (indices into ``model.shape_*``)."""
 
     count: int
-    index: wp.array[wp.int32]
     geo_type: wp.array[wp.int32]
     transform: wp.array[wp.transform]
     body: wp.array[wp.int32]
@@ -282,7 +281,6 @@ def build_colliders(model: newton.Model, kernel: str) -> Colliders:
 
     c = Colliders()
     c.count = len(idx)
-    c.index = wp.array(idx if len(idx) else np.zeros(1, np.int32), dtype=wp.int32, device=device)
     c.geo_type = pick(model.shape_type, wp.int32)
     c.transform = pick(model.shape_transform, wp.transform)
     c.body = pick(model.shape_body, wp.int32)

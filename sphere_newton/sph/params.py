@@ -15,9 +15,6 @@ METHOD_IDS = {"wcsph": 0, "pcisph": 1}
 BOUNDARY_PRESSURE = wp.constant(0)
 BOUNDARY_SIMPLE = wp.constant(1)
 BOUNDARY_IDS = {"pressure": 0, "simple": 1}
-WALL_PRESSURE_FACTOR = wp.constant(1.0)
-"""Weight of the wall pressure force ``-p_i/rho_i^2 rho0 grad gamma``: 1 makes it the gradient of the wall's
-density term, so the wall conserves energy (see boundary.py for how the wall is made stiff enough)."""
 
 
 @wp.struct

@@ -24,7 +24,7 @@ import warp as wp
 from .boundary import Colliders, sample_colliders
 from .diagnostics import F_COUNT, F_DT, F_ERR_MAX, F_ERR_MEAN, F_ERR_SUM, S_ITER, S_ITER_TOTAL, S_PC_COND, diverged
 from .kernels import kernel_grad, kernel_w
-from .params import BOUNDARY_PRESSURE, WALL_PRESSURE_FACTOR, FluidParams, is_fluid, wall_support_accel
+from .params import BOUNDARY_PRESSURE, FluidParams, is_fluid, wall_support_accel
 
 
 @wp.kernel
@@ -132,7 +132,7 @@ def pcisph_pressure_accel(
             continue
         rho0_j = rest_density[j]
         a -= mass[j] * (pr_i + pressure[j] / (rho0_j * rho0_j)) * kernel_grad(xij, params.h, params.kernel)
-    a -= WALL_PRESSURE_FACTOR * pr_i * rho0 * wall_grad[i]
+    a -= pr_i * rho0 * wall_grad[i]  # the exact gradient of the wall's density term (boundary.py)
     a += wall_support_accel(pressure[i], rho0, rho0, wall_support[i], gravity[wp.max(world[i], 0)], params.h)
     accel_p[i] = a
 

@@ -641,7 +641,8 @@ class SolverSPH(SolverBase, CouplingInterface):
         """Probe the fluid at ``points`` (N x 3, in ``world``): Shepard-interpolated pressure [Pa] and density
         [kg/m^3], and the kernel-weight sum (about 1 inside the fluid, 0 outside). Returns an N x 3 array.
 
-        Uses the neighbour grid of the last substep, so call it right after :meth:`step` (host side)."""
+        Rebuilds the neighbour grid from ``state`` and reads its density and pressure (those of the last
+        substep); host side, not for use inside a captured step."""
         device = self.model.device
         pts = wp.array(np.asarray(points, dtype=np.float32).reshape(-1, 3), dtype=wp.vec3, device=device)
         pw = wp.full(pts.shape[0], world, dtype=wp.int32, device=device)

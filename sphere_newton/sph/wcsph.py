@@ -12,7 +12,7 @@ import warp as wp
 
 from .diagnostics import F_AMAX
 from .kernels import kernel_grad
-from .params import WALL_PRESSURE_FACTOR, FluidParams, is_fluid, wall_support_accel
+from .params import FluidParams, is_fluid, wall_support_accel
 from .viscosity import VISC_ARTIFICIAL, artificial_viscosity
 
 
@@ -70,7 +70,7 @@ def wcsph_forces(
                 xij, vi - v[j], rho_i, rho_j, mass[j], params.h, params.spacing, params.alpha, params.c0,
                 params.kernel,
             )
-    a -= WALL_PRESSURE_FACTOR * pr_i * rho0 * wall_grad[i]
+    a -= pr_i * rho0 * wall_grad[i]  # the exact gradient of the wall's density term (boundary.py)
     a += wall_support_accel(pi, rho_i, rho0, wall_support[i], g, params.h)
     accel[i] = a
     wp.atomic_max(stats, F_AMAX, wp.length(a))
