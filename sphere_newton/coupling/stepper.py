@@ -22,11 +22,17 @@ class SceneStepper:
         frame_dt: Simulated time per frame [s].
         capture: Capture each frame's step in a graph (CUDA graph on GPUs; Warp's CPU capture on CPU) and
             replay it; results equal the uncaptured step.
+        substeps: Solver ``step`` calls per frame, each of ``frame_dt / substeps`` (with
+            ``SPHConfig.adaptive_dt=False`` this is the fixed time step).
     """
 
-    def __init__(self, model: newton.Model, fluid=None, frame_dt: float = 1.0 / 60.0, capture: bool = False):
+    def __init__(self, model: newton.Model, fluid=None, frame_dt: float = 1.0 / 60.0, capture: bool = False,
+                 substeps: int = 1):
         if not frame_dt > 0.0:
             raise ValueError(f"frame_dt must be positive; got {frame_dt!r}")
+        if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+            raise ValueError(f"substeps must be a positive integer; got {substeps!r}")
+        self.substeps = substeps
         self.model = model
         self.fluid = fluid
         self.frame_dt = float(frame_dt)
@@ -43,7 +49,8 @@ class SceneStepper:
 
     def _simulate(self) -> None:
         if self.fluid is not None:
-            self.fluid.step(self.state, self.state, self.control, None, self.frame_dt)
+            for _ in range(self.substeps):
+                self.fluid.step(self.state, self.state, self.control, None, self.frame_dt / self.substeps)
 
     def _capture(self) -> None:
         with wp.ScopedCapture(device=self.model.device) as cap:

@@ -7,8 +7,11 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import warp as wp
+
 import newton
 
+from ..bench.front import MEASURED_CASES, cheapest_configuration, particles_per_length
 from ..coupling.stepper import SceneStepper
 from ..sph.config import SPHConfig
 from ..sph.solver import SolverSPH
@@ -70,22 +73,60 @@ def register_scene(name: str, description: str, default_particles: int):
 def make_scene(
     name: str,
     particles: int | None = None,
-    method: str = "wcsph",
+    method: str | None = None,
     device: str | None = None,
     worlds: int = 1,
     capture: bool = False,
+    fixed_dt: float | None = None,
+    accuracy: float | None = None,
     **config_overrides,
 ) -> Scene:
-    """Build a named scene. ``particles`` sets the resolution (per world); config overrides go to SPHConfig."""
+    """Build a named scene. ``particles`` sets the resolution (per world), ``method`` the pressure solver
+    (default ``"wcsph"``); config overrides go to SPHConfig.
+
+    ``accuracy`` (instead of ``method`` and ``particles``) asks for an error target: the scene gets the
+    cheapest configuration on the measured speed-accuracy front that meets it (:mod:`sphere_newton.bench.front`;
+    ``scene.info["choice"]`` says what was chosen and what it was measured to give).
+
+    ``fixed_dt`` [s] turns the adaptive step off: each frame is split into ``round(frame_dt / fixed_dt)``
+    equal steps, so the step actually used, ``scene.info["dt"]``, is within a few percent of it (a ``fixed_dt``
+    longer than the scene's frame makes the frame that long)."""
     if name not in SCENES:
         raise ValueError(f"unknown scene {name!r}; available: {', '.join(sorted(SCENES))}")
     if not isinstance(worlds, int) or worlds < 1:
         raise ValueError(f"worlds must be a positive integer; got {worlds!r}")
+    if accuracy is not None:
+        if method is not None or particles is not None:
+            raise ValueError("give either accuracy or method/particles, not both")
+        method, particles, choice = _choose_for_accuracy(name, accuracy, device)
+    method = method or "wcsph"
+    if fixed_dt is not None:
+        if isinstance(fixed_dt, bool) or not isinstance(fixed_dt, (int, float)) or not fixed_dt > 0.0:
+            raise ValueError(f"fixed_dt must be a positive number of seconds; got {fixed_dt!r}")
+        config_overrides["adaptive_dt"] = False
     spec = SCENES[name]
     config = SPHConfig(method=method, **config_overrides)
-    return spec.build(
+    scene = spec.build(
         particles=particles or spec.default_particles, config=config, device=device, worlds=worlds, capture=capture
     )
+    if fixed_dt is not None:
+        scene.stepper.frame_dt = max(scene.stepper.frame_dt, float(fixed_dt))
+        scene.stepper.substeps = max(1, round(scene.stepper.frame_dt / fixed_dt))
+        scene.info["dt"] = scene.stepper.frame_dt / scene.stepper.substeps
+    if accuracy is not None:
+        scene.info["choice"] = choice
+    return scene
+
+
+def _choose_for_accuracy(name: str, accuracy: float, device: str | None):
+    """Method and particle count for an error target (see :func:`make_scene`)."""
+    kind = "cuda" if wp.get_device(device).is_cuda else "cpu"
+    case = name if name in MEASURED_CASES else "dambreak"
+    choice = cheapest_configuration(case, accuracy, kind)
+    particles = choice.particles
+    if name not in MEASURED_CASES:
+        particles = round(particles_per_length(case, choice.particles)) ** 3  # the seed scenes: a fluid cube
+    return choice.method, particles, choice
 
 
 def _build(name, add, worlds, config, spacing, containers, frame_dt, device, capture, info=None) -> Scene:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields, replace
 
-METHODS = ("wcsph", "pcisph")
+METHODS = ("wcsph", "pcisph", "dfsph")
 KERNELS = ("cubic", "wendland_c2")
 VISCOSITY_MODELS = ("artificial", "xsph", "none")
 BOUNDARY_MODES = ("pressure", "simple")
@@ -39,7 +39,8 @@ class SPHConfig:
     """
 
     method: str = "wcsph"
-    """Pressure solver: ``"wcsph"`` (Tait equation of state) or ``"pcisph"`` (predictive-corrective)."""
+    """Pressure solver: ``"wcsph"`` (Tait equation of state), ``"pcisph"`` (predictive-corrective) or
+    ``"dfsph"`` (divergence-free: a density and a divergence solver)."""
     kernel: str = "cubic"
     """Smoothing kernel: ``"cubic"`` (cubic spline, the seed's) or ``"wendland_c2"``."""
     support_radius: float | None = None
@@ -80,10 +81,32 @@ class SPHConfig:
     pcisph_min_iterations: int = 3
     pcisph_max_iterations: int = 100
 
+    dfsph_tolerance: float = 5.0e-4
+    """DFSPH density solver: stop when the mean predicted compression is below this ..."""
+    dfsph_max_error: float = 0.01
+    """... and the largest below this."""
+    dfsph_min_iterations: int = 2
+    dfsph_max_iterations: int = 100
+    dfsph_divergence_tolerance: float = 1.0e-3
+    """DFSPH divergence solver: stop when the mean of dt max(Drho/Dt, 0) / rho0 is below this."""
+    dfsph_divergence_min_iterations: int = 1
+    dfsph_divergence_max_iterations: int = 100
+    dfsph_warm_start: bool = True
+    """Start each DFSPH solve from the previous substep's pressures (the divergence solver from half)."""
+    iteration_target: int = 10
+    """PCISPH/DFSPH adaptive step: a substep whose pressure solve took more iterations than this shrinks the
+    next one (by sqrt(target / iterations), at most to half); under half of it the cap grows 10% per substep.
+    0 turns the iteration control off (CFL only)."""
+
     max_density_ratio: float = 1.3
     """Divergence: any fluid density above this multiple of the rest density."""
     max_speed: float | None = None
     """Divergence: any particle faster than this [m/s]; ``None`` uses the speed of sound (Mach 1)."""
+    max_density_error: float | None = None
+    """Divergence: a substep whose mean compression max(rho/rho0 - 1, 0) is above this (``None``: not checked;
+    the stability study uses it to turn a pressure solver that no longer holds the density into an error)."""
+    max_particles_lost: int | None = None
+    """Divergence: more particles than this left the domain (``None``: lost particles are only counted)."""
     domain_lower: tuple[float, float, float] | None = None
     """Lower corner of the domain [m]; particles leaving it are deactivated and counted as lost."""
     domain_upper: tuple[float, float, float] | None = None
@@ -112,16 +135,35 @@ class SPHConfig:
         _check_range("dt_max", self.dt_max, self.dt_min, 1.0)
         _check_range("pcisph_tolerance", self.pcisph_tolerance, 0.0, 0.1, lo_open=True)
         _check_range("pcisph_max_error", self.pcisph_max_error, self.pcisph_tolerance, 1.0)
-        for name in ("pcisph_min_iterations", "pcisph_max_iterations", "check_interval"):
+        if not isinstance(self.dfsph_warm_start, bool):
+            raise ValueError(f"SPHConfig.dfsph_warm_start must be True or False; got {self.dfsph_warm_start!r}")
+        _check_range("dfsph_tolerance", self.dfsph_tolerance, 0.0, 0.1, lo_open=True)
+        _check_range("dfsph_max_error", self.dfsph_max_error, self.dfsph_tolerance, 1.0)
+        _check_range("dfsph_divergence_tolerance", self.dfsph_divergence_tolerance, 0.0, 0.1, lo_open=True)
+        for name in ("pcisph_min_iterations", "pcisph_max_iterations", "dfsph_min_iterations",
+                     "dfsph_max_iterations", "dfsph_divergence_min_iterations", "dfsph_divergence_max_iterations",
+                     "iteration_target", "check_interval"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):
                 raise ValueError(f"SPHConfig.{name} must be an integer; got {value!r}")
         _check_range("pcisph_min_iterations", self.pcisph_min_iterations, 1, 1000)
         _check_range("pcisph_max_iterations", self.pcisph_max_iterations, self.pcisph_min_iterations, 10000)
+        _check_range("dfsph_min_iterations", self.dfsph_min_iterations, 1, 1000)
+        _check_range("dfsph_max_iterations", self.dfsph_max_iterations, self.dfsph_min_iterations, 10000)
+        _check_range("dfsph_divergence_min_iterations", self.dfsph_divergence_min_iterations, 1, 1000)
+        _check_range("dfsph_divergence_max_iterations", self.dfsph_divergence_max_iterations,
+                     self.dfsph_divergence_min_iterations, 10000)
+        _check_range("iteration_target", self.iteration_target, 0, 10000)
         _check_range("check_interval", self.check_interval, 1, None)
         _check_range("max_density_ratio", self.max_density_ratio, 1.0, None, lo_open=True)
         if self.max_speed is not None:
             _check_range("max_speed", self.max_speed, 0.0, None, lo_open=True)
+        if self.max_density_error is not None:
+            _check_range("max_density_error", self.max_density_error, 0.0, None, lo_open=True)
+        if self.max_particles_lost is not None:
+            if isinstance(self.max_particles_lost, bool) or not isinstance(self.max_particles_lost, int):
+                raise ValueError(f"SPHConfig.max_particles_lost must be an integer; got {self.max_particles_lost!r}")
+            _check_range("max_particles_lost", self.max_particles_lost, 0, None)
         if (self.domain_lower is None) != (self.domain_upper is None):
             raise ValueError("SPHConfig.domain_lower and SPHConfig.domain_upper must be given together")
         if self.domain_lower is not None:

@@ -19,7 +19,11 @@ S_ITER = wp.constant(9)  # pressure iterations of the last substep
 S_STEP_SUBSTEPS = wp.constant(10)  # substeps of the last step() call
 S_ITER_TOTAL = wp.constant(11)  # pressure iterations summed over the last step() call
 S_NEEDED = wp.constant(12)  # unrolled steps: substeps the CFL limit asked for (see SolverSPH.fixed_substeps)
-STATUS_SIZE = 13
+S_DIV_ITER = wp.constant(13)  # DFSPH divergence-solver iterations of the last substep
+S_DIV_ITER_TOTAL = wp.constant(14)  # ... summed over the last step() call
+S_DENSITY_MEAN = wp.constant(15)  # divergence: mean compression of a substep above SPHConfig.max_density_error
+S_ESCAPED = wp.constant(16)  # divergence: more particles lost than SPHConfig.max_particles_lost
+STATUS_SIZE = 17
 
 # float32 statistics slots
 F_VMAX = wp.constant(0)
@@ -36,17 +40,22 @@ F_COUNT = wp.constant(10)  # active fluid particles seen in the last density pas
 F_ERR_SUM_DENSITY = wp.constant(11)  # sum of max(rho - rho0, 0) / rho0 (compression) in the last density pass
 F_VMAX_LAST = wp.constant(12)  # max fluid speed at the start of the last substep
 F_ERR_MAX = wp.constant(13)  # largest predicted compression of the current pressure iteration
-STATS_SIZE = 14
+F_DIV_ERR = wp.constant(14)  # DFSPH: mean divergence error dt max(Drho/Dt, 0) / rho0 of the last iteration
+F_DT_ITER = wp.constant(15)  # PCISPH/DFSPH: substep cap from the iteration count (dfsph.adapt_dt_to_iterations)
+STATS_SIZE = 16
 
 NO_SUBSTEP = 2**30
 
 
 class SimulationDivergedError(RuntimeError):
-    """Raised when a simulation blows up. ``step`` is the solver substep, ``cause`` a short reason."""
+    """Raised when a simulation blows up. ``step`` is the solver substep, ``cause`` a short reason and
+    ``kinds`` the checks that fired (``"nan"``, ``"density"``, ``"speed"``, ``"dt"``, ``"density_error"``,
+    ``"escaped"``)."""
 
-    def __init__(self, step: int, cause: str, detail: str = ""):
+    def __init__(self, step: int, cause: str, detail: str = "", kinds: tuple[str, ...] = ()):
         self.step = step
         self.cause = cause
+        self.kinds = tuple(kinds)
         msg = f"simulation diverged at substep {step}: {cause}"
         if detail:
             msg += f" ({detail})"
@@ -55,7 +64,8 @@ class SimulationDivergedError(RuntimeError):
 
 @wp.func
 def diverged(status: wp.array[wp.int32]) -> bool:
-    return status[S_NAN] + status[S_DENSITY] + status[S_SPEED] + status[S_DT] > 0
+    return status[S_NAN] + status[S_DENSITY] + status[S_SPEED] + status[S_DT] + status[S_DENSITY_MEAN] + status[
+        S_ESCAPED] > 0
 
 
 @wp.func

@@ -11,7 +11,9 @@ from .kernels import kernel_w
 
 ACTIVE = wp.constant(int(newton.ParticleFlags.ACTIVE))
 METHOD_WCSPH = wp.constant(0)
-METHOD_IDS = {"wcsph": 0, "pcisph": 1}
+METHOD_PCISPH = wp.constant(1)
+METHOD_DFSPH = wp.constant(2)
+METHOD_IDS = {"wcsph": 0, "pcisph": 1, "dfsph": 2}
 BOUNDARY_PRESSURE = wp.constant(0)
 BOUNDARY_SIMPLE = wp.constant(1)
 BOUNDARY_IDS = {"pressure": 0, "simple": 1}
@@ -37,6 +39,8 @@ class FluidParams:
     adaptive: int
     max_density_ratio: float
     max_speed: float
+    max_density_error: float  # 0: off
+    max_lost: int  # -1: off
     has_domain: int
     domain_lower: wp.vec3
     domain_upper: wp.vec3
@@ -45,6 +49,14 @@ class FluidParams:
     pc_min_iter: int
     pc_max_iter: int
     pc_lattice_grad2: float  # sum of |grad W|^2 over a full lattice neighbourhood [1/m^8]
+    df_tolerance: float
+    df_max_error: float
+    df_min_iter: int
+    df_max_iter: int
+    df_div_tolerance: float
+    df_div_min_iter: int
+    df_div_max_iter: int
+    iteration_target: int  # PCISPH/DFSPH: iterations per substep above which the substep shrinks (0: off)
 
 
 @wp.func

@@ -22,6 +22,7 @@ from __future__ import annotations
 import warp as wp
 
 from .boundary import Colliders, sample_colliders
+from .dfsph import adapt_dt_to_iterations
 from .diagnostics import F_COUNT, F_DT, F_ERR_MAX, F_ERR_MEAN, F_ERR_SUM, S_ITER, S_ITER_TOTAL, S_PC_COND, diverged
 from .kernels import kernel_grad, kernel_w
 from .params import BOUNDARY_PRESSURE, FluidParams, is_fluid, wall_support_accel
@@ -150,6 +151,8 @@ def pcisph_check(params: FluidParams, status: wp.array[wp.int32], stats: wp.arra
     stats[F_ERR_MAX] = 0.0
     unconverged = err > params.pc_tolerance or worst > params.pc_max_error
     go = it < params.pc_min_iter or (unconverged and it < params.pc_max_iter)
+    if not go:
+        adapt_dt_to_iterations(params, it, stats)
     if go and not diverged(status):
         status[S_PC_COND] = 1
     else:

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: Apache-2.0
-"""SolverSPH: the fluid particles of a Newton model, stepped by WCSPH or PCISPH."""
+"""SolverSPH: the fluid particles of a Newton model, stepped by WCSPH, PCISPH or DFSPH."""
 
 from __future__ import annotations
 
@@ -19,7 +19,9 @@ from .diagnostics import (
     F_BAD_VALUE,
     F_COUNT,
     F_DT,
+    F_DIV_ERR,
     F_DT_CFL,
+    F_DT_ITER,
     F_ERR_MEAN,
     F_ERR_SUM_DENSITY,
     F_REMAINING,
@@ -31,7 +33,11 @@ from .diagnostics import (
     S_BAD_SUBSTEP,
     S_COND,
     S_DENSITY,
+    S_DENSITY_MEAN,
+    S_DIV_ITER,
+    S_DIV_ITER_TOTAL,
     S_DT,
+    S_ESCAPED,
     S_ITER,
     S_ITER_TOTAL,
     S_LOST,
@@ -48,13 +54,15 @@ from .diagnostics import (
     flag_divergence,
     vec_finite,
 )
-from .kernels import KERNEL_IDS, kernel_w, lattice_sums
+from .dfsph import DFSPHSolver, dfsph_factor
+from .kernels import KERNEL_IDS, kernel_grad, kernel_w, lattice_sums
 from .neighbors import NeighborSearch
 from .params import (
     ACTIVE,
     BOUNDARY_IDS,
     BOUNDARY_PRESSURE,
     BOUNDARY_SIMPLE,
+    METHOD_DFSPH,
     METHOD_IDS,
     METHOD_WCSPH,
     FluidParams,
@@ -71,6 +79,7 @@ def begin_step(dt: float, status: wp.array[wp.int32], stats: wp.array[wp.float32
     stats[F_VMAX] = 0.0
     status[S_STEP_SUBSTEPS] = 0
     status[S_ITER_TOTAL] = 0
+    status[S_DIV_ITER_TOTAL] = 0
     status[S_NEEDED] = 0
     if dt > 0.0 and not diverged(status):
         status[S_COND] = 1
@@ -96,17 +105,27 @@ def choose_dt(
     status: wp.array[wp.int32],
     stats: wp.array[wp.float32],
 ):
-    """Pick the substep: CFL ``lambda l / (c0 + v_max)`` (WCSPH) or ``lambda l / v_max`` (PCISPH), the force
-    criterion ``0.25 sqrt(l / a_max)``, ``dt_max``; then split what is left of the step evenly (or, for an
-    unrolled step, into the ``fixed_left`` substeps still to come)."""
+    """Pick the substep: CFL ``lambda l / (c0 + v_max)`` (WCSPH) or ``lambda l / v_max`` (PCISPH, DFSPH), the
+    force criterion ``0.25 sqrt(l / a_max)``, ``dt_max``, and for PCISPH and DFSPH the iteration-count cap;
+    then split what is left of the step evenly (or, for an unrolled step, into the ``fixed_left`` substeps
+    still to come)."""
+    if params.max_density_error > 0.0 and stats[F_COUNT] > 0.0:
+        mean_error = stats[F_ERR_SUM_DENSITY] / stats[F_COUNT]  # of the substep before
+        if mean_error > params.max_density_error:
+            flag_divergence(status, stats, S_DENSITY_MEAN, mean_error)
+            status[S_COND] = 0
+            return
     vmax = stats[F_VMAX]
     amax = wp.max(stats[F_AMAX], gravity_mag)
     ell = params.spacing
     dt = params.dt_max
     if params.method == METHOD_WCSPH:
         dt = wp.min(dt, params.cfl * ell / (params.c0 + vmax))
-    elif vmax > 0.0:
-        dt = wp.min(dt, params.cfl * ell / vmax)
+    else:
+        if vmax > 0.0:
+            dt = wp.min(dt, params.cfl * ell / vmax)
+        if params.iteration_target > 0:
+            dt = wp.min(dt, stats[F_DT_ITER])
     if amax > 0.0:
         dt = wp.min(dt, 0.25 * wp.sqrt(ell / amax))
     stats[F_DT_CFL] = dt
@@ -171,20 +190,33 @@ def compute_density(
     wall_grad: wp.array[wp.vec3],
     gravity: wp.array[wp.vec3],
     wall_support: wp.array[wp.vec3],
+    factor: wp.array[float],
 ):
+    """Density (fluid sum plus the wall integral), the wall terms, the Tait pressure (WCSPH) and the DFSPH
+    factor; flags NaN and density blow-up."""
     tid = wp.tid()
     i = wp.hash_grid_point_id(grid, tid)
     if not is_fluid(flags, rest_density, i):
         return
     xi = x[i]
     w = world[i]
-    rho = mass[i] * kernel_w(0.0, params.h, params.kernel)
+    mi = mass[i]
+    rho = mi * kernel_w(0.0, params.h, params.kernel)
+    dfsph = params.method == METHOD_DFSPH
+    grad_sum = wp.vec3(0.0)
+    grad2_sum = float(0.0)
     query = wp.hash_grid_query(grid, xi, params.h, w)
     j = int(0)
     while wp.hash_grid_query_next(query, j):
         if j == i or not is_fluid(flags, rest_density, j):
             continue
-        rho += mass[j] * kernel_w(wp.length(xi - x[j]), params.h, params.kernel)
+        xij = xi - x[j]
+        r = wp.length(xij)
+        rho += mass[j] * kernel_w(r, params.h, params.kernel)
+        if dfsph and r < params.h:
+            gw = mass[j] * kernel_grad(xij, params.h, params.kernel)
+            grad_sum += gw
+            grad2_sum += mi / mass[j] * wp.dot(gw, gw)
     rho0 = rest_density[i]
     grad = wp.vec3(0.0)
     support = wp.vec3(0.0)
@@ -198,6 +230,8 @@ def compute_density(
     wall_support[i] = support
     if params.method == METHOD_WCSPH:
         pressure[i] = tait_pressure(rho, rho0, params)
+    if dfsph:
+        factor[i] = dfsph_factor(grad_sum, grad2_sum, grad, rho0)
     ratio = rho / rho0
     wp.atomic_max(stats, F_RHO_MAX, ratio)
     wp.atomic_add(stats, F_COUNT, 1.0)
@@ -365,7 +399,9 @@ def advance_position(
         hi = params.domain_upper
         if xi[0] < lo[0] or xi[1] < lo[1] or xi[2] < lo[2] or xi[0] > hi[0] or xi[1] > hi[1] or xi[2] > hi[2]:
             flags[i] = flags[i] & ~ACTIVE
-            wp.atomic_add(status, S_LOST, 1)
+            lost = wp.atomic_add(status, S_LOST, 1) + 1
+            if params.max_lost >= 0 and lost > params.max_lost:
+                flag_divergence(status, stats, S_ESCAPED, float(lost))
 
 
 @wp.kernel
@@ -499,6 +535,8 @@ class SolverSPH(SolverBase, CouplingInterface):
         p.adaptive = 1 if config.adaptive_dt else 0
         p.max_density_ratio = config.max_density_ratio
         p.max_speed = config.max_speed if config.max_speed is not None else c0
+        p.max_density_error = config.max_density_error or 0.0
+        p.max_lost = -1 if config.max_particles_lost is None else config.max_particles_lost
         p.has_domain = 0 if self.domain is None else 1
         p.domain_lower = wp.vec3(*(self.domain[0] if self.domain else (0.0, 0.0, 0.0)))
         p.domain_upper = wp.vec3(*(self.domain[1] if self.domain else (0.0, 0.0, 0.0)))
@@ -507,6 +545,14 @@ class SolverSPH(SolverBase, CouplingInterface):
         p.pc_min_iter = config.pcisph_min_iterations
         p.pc_max_iter = config.pcisph_max_iterations
         p.pc_lattice_grad2 = grad2
+        p.df_tolerance = config.dfsph_tolerance
+        p.df_max_error = config.dfsph_max_error
+        p.df_min_iter = config.dfsph_min_iterations
+        p.df_max_iter = config.dfsph_max_iterations
+        p.df_div_tolerance = config.dfsph_divergence_tolerance
+        p.df_div_min_iter = config.dfsph_divergence_min_iterations
+        p.df_div_max_iter = config.dfsph_divergence_max_iterations
+        p.iteration_target = config.iteration_target
         self.params = p
 
         m = max(n, 1)
@@ -523,10 +569,17 @@ class SolverSPH(SolverBase, CouplingInterface):
         status = np.zeros(STATUS_SIZE, np.int32)
         status[S_BAD_SUBSTEP] = NO_SUBSTEP
         self.status = wp.array(status, dtype=wp.int32, device=device)
-        self.stats = wp.zeros(STATS_SIZE, dtype=wp.float32, device=device)
+        stats = np.zeros(STATS_SIZE, np.float32)
+        stats[F_DT_ITER] = config.dt_max
+        self.stats = wp.array(stats, dtype=wp.float32, device=device)
         self.status_cond = self.status[S_COND : S_COND + 1]
         self.status_pc_cond = self.status[S_PC_COND : S_PC_COND + 1]
         self.pressure_solver = PCISPHPressure(self) if config.method == "pcisph" else None
+        dfsph = config.method == "dfsph"
+        self.dfsph_factor = wp.zeros(m if dfsph else 1, dtype=float, device=device)
+        self.dfsph = DFSPHSolver(self) if dfsph else None
+        if dfsph and not xsph:
+            self.v_new = wp.zeros(m, dtype=wp.vec3, device=device)  # DFSPH's predicted velocities v*
         self._steps = 0
         self.fixed_substeps: int | None = None
         """If set, ``step`` runs exactly this many equal substeps, unrolled, instead of the device loop.
@@ -602,9 +655,12 @@ class SolverSPH(SolverBase, CouplingInterface):
         wp.launch(
             compute_density, dim=n,
             inputs=[p, c, body_q, grid, x, mass, flags, world, self.rest_density, self.status, self.stats, density,
-                    pressure, self.wall_grad, model.gravity, self.wall_support],
+                    pressure, self.wall_grad, model.gravity, self.wall_support, self.dfsph_factor],
             device=device,
         )
+        if self.dfsph is not None:
+            self._dfsph_substep(state, body_q)
+            return
         if self.config.method == "wcsph":
             wp.launch(
                 wcsph_forces, dim=n,
@@ -633,6 +689,43 @@ class SolverSPH(SolverBase, CouplingInterface):
         wp.launch(
             advance_position, dim=n,
             inputs=[p, c, body_q, self.rest_density, world, self.accel, accel_p, v_smoothed, use_smoothed,
+                    self.status, self.stats, flags, x, v],
+            device=device,
+        )
+
+    def _dfsph_substep(self, state: newton.State, body_q: wp.array) -> None:
+        """DFSPH after the densities: divergence solve on v, non-pressure forces, v* = v + dt a, density solve
+        on v*, then positions from v* (XSPH-smoothed if asked)."""
+        model = self.model
+        device = model.device
+        n = model.particle_count
+        x, v = state.particle_q, state.particle_qd
+        density = state.sph.density
+        p = self.params
+        flags, world, mass = model.particle_flags, model.particle_world, model.particle_mass
+        grid = self.grid.id
+        self.dfsph.correct_divergence(x, v, density)
+        wp.launch(
+            nonpressure_forces, dim=n,
+            inputs=[p, grid, x, v, mass, flags, world, self.rest_density, density, model.gravity, self.stats,
+                    self.accel],
+            device=device,
+        )
+        if self.config.boundary == "pressure":
+            self.dfsph.add_wall_support(density, state.sph.pressure)
+        wp.launch(advance_velocity, dim=n,
+                  inputs=[flags, self.rest_density, self.stats, self.accel, self.accel_p, v, self.v_new], device=device)
+        self.dfsph.correct_density(x, self.v_new, density)
+        self.dfsph.pressure(density, state.sph.pressure)
+        v_final = self.v_new
+        if self.v_smooth is not None:
+            wp.launch(xsph_smooth, dim=n,
+                      inputs=[p, grid, x, self.v_new, mass, flags, world, self.rest_density, density, self.v_smooth],
+                      device=device)
+            v_final = self.v_smooth
+        wp.launch(
+            advance_position, dim=n,
+            inputs=[p, self.colliders, body_q, self.rest_density, world, self.accel, self.accel_p, v_final, 1,
                     self.status, self.stats, flags, x, v],
             device=device,
         )
@@ -669,6 +762,8 @@ class SolverSPH(SolverBase, CouplingInterface):
             "substeps_needed": int(status[S_NEEDED]),
             "iterations": int(status[S_ITER]),
             "iterations_step": int(status[S_ITER_TOTAL]),
+            "divergence_iterations": int(status[S_DIV_ITER]),
+            "divergence_iterations_step": int(status[S_DIV_ITER_TOTAL]),
             "dt": float(stats[F_DT]),
             "dt_cfl": float(stats[F_DT_CFL]),
             "sim_time": float(stats[F_TIME]),
@@ -676,6 +771,8 @@ class SolverSPH(SolverBase, CouplingInterface):
             "max_density_ratio": float(stats[F_RHO_MAX]),
             "density_error_mean": float(stats[F_ERR_SUM_DENSITY]) / count,
             "pressure_solver_error": float(stats[F_ERR_MEAN]),
+            "divergence_error": float(stats[F_DIV_ERR]),
+            "dt_iteration_cap": float(stats[F_DT_ITER]),
             "particles_lost": int(status[S_LOST]),
             "fluid_particles": int(count),
         }
@@ -688,18 +785,20 @@ class SolverSPH(SolverBase, CouplingInterface):
     def raise_if_diverged(self) -> None:
         """Raise :class:`SimulationDivergedError` if any substep so far blew up."""
         status = self.status.numpy()
-        causes = []
-        if status[S_NAN]:
-            causes.append("non-finite position or velocity (NaN/inf)")
-        if status[S_DENSITY]:
-            causes.append(f"density above {self.config.max_density_ratio} x rest density")
-        if status[S_SPEED]:
-            causes.append(f"speed above the limit {self.params.max_speed:.3g} m/s")
-        if status[S_DT]:
-            causes.append(f"CFL time step below dt_min = {self.config.dt_min:g} s")
-        if causes:
+        cfg = self.config
+        checks = (
+            ("nan", S_NAN, "non-finite position or velocity (NaN/inf)"),
+            ("density", S_DENSITY, f"density above {cfg.max_density_ratio} x rest density"),
+            ("speed", S_SPEED, f"speed above the limit {self.params.max_speed:.3g} m/s"),
+            ("dt", S_DT, f"CFL time step below dt_min = {cfg.dt_min:g} s"),
+            ("density_error", S_DENSITY_MEAN, f"mean density error above max_density_error = {cfg.max_density_error}"),
+            ("escaped", S_ESCAPED, f"more than max_particles_lost = {cfg.max_particles_lost} particles left the domain"),
+        )
+        fired = [(kind, text) for kind, slot, text in checks if status[slot]]
+        if fired:
             value = float(self.stats.numpy()[F_BAD_VALUE])
-            raise SimulationDivergedError(int(status[S_BAD_SUBSTEP]), "; ".join(causes), f"offending value {value:.4g}")
+            raise SimulationDivergedError(int(status[S_BAD_SUBSTEP]), "; ".join(t for _, t in fired),
+                                          f"offending value {value:.4g}", tuple(k for k, _ in fired))
 
     def _container_domain(self, model: newton.Model, margin: float):
         """Union of the container shapes' bounding boxes, grown by ``margin`` (None if there are none)."""

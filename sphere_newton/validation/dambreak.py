@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ..scene.scenes import make_scene
+from .timing import StepTimer
 
 SURGE_TABLE = "martin_moyce_1952/martin_moyce_1952_surge_n2_2_table.csv"
 T_MAX = 3.0
@@ -40,16 +41,19 @@ def surge_table() -> np.ndarray:
 
 
 def validate_dambreak(
-    method: str = "wcsph", particles: int = 2000, device: str | None = None, progress=None, **config
+    method: str = "wcsph", particles: int = 2000, device: str | None = None, progress=None,
+    fixed_dt: float | None = None, **config,
 ) -> dict:
     """Collapse a column a x 2a and track the surge front (the farthest fluid particle's leading edge).
 
     ``surge_front_error_mean`` is the mean of |Z_sim - Z_exp| / Z_exp over the tabulated points with
     T <= 3, Z_sim interpolated at the measured arrival times T. The case runs with artificial viscosity
-    alpha = 0.1 unless told otherwise (docs/validation.md gives the sensitivity to alpha).
+    alpha = 0.1 unless told otherwise (docs/validation.md gives the sensitivity to alpha). ``fixed_dt``,
+    ``dt_mean`` and ``seconds_per_sim_second`` as in :func:`validate_hydrostatic`.
     """
     config.setdefault("viscosity_alpha", VISCOSITY_ALPHA)
-    scene = make_scene("dambreak", particles=particles, method=method, device=device, **config)
+    scene = make_scene("dambreak", particles=particles, method=method, device=device, fixed_dt=fixed_dt, **config)
+    timer = StepTimer(scene)
     a = scene.info["a"]
     tscale = math.sqrt(2.0 * 9.81 / a)
     table = surge_table()
@@ -58,7 +62,7 @@ def validate_dambreak(
     frames = int(math.ceil(t_end / scene.frame_dt))
     times, fronts = [0.0], [1.0]
     for frame in range(frames):
-        scene.stepper.step()
+        timer.step()
         if progress:
             progress(frame + 1, frames)
         x = scene.state.particle_q.numpy()
@@ -79,6 +83,7 @@ def validate_dambreak(
         "surge_front_error_mean": float(rel.mean()),
         "surge_front_error_max": float(rel.max()),
         "particles_lost": int(lost),
+        **timer.summary(),
         "T": table[:, 0].tolist(),
         "Z_experiment": table[:, 1].tolist(),
         "Z_simulated": z_sim.tolist(),

@@ -6,15 +6,17 @@ from __future__ import annotations
 import numpy as np
 
 from ..scene.scenes import make_scene
+from .timing import StepTimer
 
 # pass thresholds per method (issue #2): density error mean, pressure relative L2
-THRESHOLDS = {"wcsph": {"density_error_mean": 0.01}, "pcisph": {"density_error_mean": 0.001}}
+THRESHOLDS = {"wcsph": {"density_error_mean": 0.01}, "pcisph": {"density_error_mean": 0.001},
+              "dfsph": {"density_error_mean": 0.001}}
 PRESSURE_L2_MAX = 0.05
 
 
 def validate_hydrostatic(
     method: str = "wcsph", particles: int = 1024, device: str | None = None, settle_time: float = 2.0,
-    average_time: float = 0.5, progress=None, **config,
+    average_time: float = 0.5, progress=None, fixed_dt: float | None = None, **config,
 ) -> dict:
     """Let a column settle for ``settle_time`` seconds, then measure over ``average_time`` more.
 
@@ -25,11 +27,19 @@ def validate_hydrostatic(
     particle pressures (:meth:`SolverSPH.sample`), evaluated at every fluid particle and averaged over
     ``average_time``. ``pressure_error_l2_particles`` is the same norm of the raw per-particle pressures,
     which also contains the particle-to-particle noise of the pressure solver.
+
+    ``fixed_dt`` runs at that fixed step instead of the adaptive one (:func:`make_scene`). The result also
+    has the mean step ``dt_mean`` and ``seconds_per_sim_second``, the wall-clock cost of the steps (first
+    frame, with any kernel loading, excluded).
     """
     if method == "pcisph":
         config.setdefault("dt_max", 2.0e-3)
         config.setdefault("pcisph_tolerance", 5.0e-4)
-    scene = make_scene("hydrostatic", particles=particles, method=method, device=device, **config)
+    if method == "dfsph" and fixed_dt is None:
+        # at rest the CFL bound is loose: take the largest step (dt_max), not the iteration-count optimum
+        config.setdefault("iteration_target", 0)
+    scene = make_scene("hydrostatic", particles=particles, method=method, device=device, fixed_dt=fixed_dt, **config)
+    timer = StepTimer(scene)
     stepper = scene.stepper
     rho0 = 1000.0
     g = 9.81
@@ -40,7 +50,7 @@ def validate_hydrostatic(
     field_sum = None
     rho_err_means, rho_err_maxs = [], []
     for frame in range(settle_frames + avg_frames):
-        stepper.step()
+        timer.step()
         if progress:
             progress(frame + 1, settle_frames + avg_frames)
         if frame < settle_frames:
@@ -77,6 +87,7 @@ def validate_hydrostatic(
         "particles_lost": diag["particles_lost"],
         "max_speed": diag["max_speed"],
         "substeps_last_frame": diag["substeps"],
+        **timer.summary(),
         "iterations_last_substep": diag["iterations"],
         "profile_z": [r[0] for r in profile],
         "profile_pressure": [r[1] for r in profile],

@@ -1,0 +1,91 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Speed against accuracy: every method at several resolutions on the validation cases.
+
+One point per run: x = wall-clock seconds per simulated second (:class:`~sphere_newton.validation.timing.
+StepTimer`), y = the case's error (dam break: ``surge_front_error_mean`` against Martin & Moyce; hydrostatic
+column: ``density_error_mean``). Each method runs at the step its own control allows (the adaptive CFL step;
+PCISPH and DFSPH also from their iteration counts). :func:`pareto_front` keeps the points no other point
+beats on both axes.
+"""
+
+from __future__ import annotations
+
+import platform
+import time
+from collections.abc import Callable
+
+import warp as wp
+
+from ..sph import SimulationDivergedError
+from ..sph.config import METHODS
+from ..validation import CASES
+
+ERROR_METRIC = {"dambreak": "surge_front_error_mean", "hydrostatic": "density_error_mean"}
+RESOLUTIONS = {
+    "cpu": {"dambreak": (1024, 2048, 4096), "hydrostatic": (256, 1024, 2048)},
+    "cuda": {"dambreak": (8192, 32768, 131072), "hydrostatic": (8192, 32768, 131072)},
+}
+CSV_FIELDS = ("card", "device_kind", "case", "method", "particles", "error", "error_metric", "seconds_per_sim_second",
+              "dt_mean", "pressure_iterations_per_substep", "particles_lost", "failure", "pareto")
+
+
+def card_name(device: str | None = None) -> str:
+    """The processor a run used: the GPU's name, or ``CPU (<processor>)``."""
+    d = wp.get_device(device)
+    if d.is_cuda:
+        return d.name
+    return f"CPU ({platform.processor() or platform.machine()})"
+
+
+def accuracy_sweep(
+    device: str | None = None, cases=("dambreak", "hydrostatic"), methods=METHODS,
+    resolutions: dict[str, tuple[int, ...]] | None = None, progress: Callable[[dict], None] | None = None,
+) -> list[dict]:
+    """Run every case x method x resolution once; a diverged run is recorded with its failure, not dropped."""
+    kind = "cuda" if wp.get_device(device).is_cuda else "cpu"
+    resolutions = resolutions or RESOLUTIONS[kind]
+    card = card_name(device)
+    records = []
+    for case in cases:
+        for method in methods:
+            for particles in resolutions[case]:
+                rec = {"card": card, "device_kind": kind, "case": case, "method": method, "particles": particles,
+                       "error_metric": ERROR_METRIC[case]}
+                start = time.perf_counter()
+                try:
+                    result = CASES[case](method=method, particles=particles, device=device)
+                except SimulationDivergedError as e:
+                    rec.update(error=None, seconds_per_sim_second=None, dt_mean=None,
+                               pressure_iterations_per_substep=None, particles_lost=None, failure=str(e))
+                else:
+                    rec.update(particles=result["particles"], error=result[ERROR_METRIC[case]],
+                               seconds_per_sim_second=result["seconds_per_sim_second"], dt_mean=result["dt_mean"],
+                               pressure_iterations_per_substep=result["pressure_iterations_per_substep"],
+                               particles_lost=result["particles_lost"], failure="")
+                rec["wall_seconds"] = time.perf_counter() - start
+                records.append(rec)
+                if progress:
+                    progress(rec)
+    mark_pareto(records)
+    return records
+
+
+def pareto_front(records: list[dict]) -> list[dict]:
+    """The runs (with a result) that no other run beats on both cost and error, cheapest first."""
+    ok = sorted((r for r in records if r.get("error") is not None), key=lambda r: (r["seconds_per_sim_second"],
+                                                                                  r["error"]))
+    front, best = [], float("inf")
+    for r in ok:
+        if r["error"] < best:
+            front.append(r)
+            best = r["error"]
+    return front
+
+
+def mark_pareto(records: list[dict]) -> None:
+    """Set ``pareto`` on each record: on the front of its case and device kind."""
+    for r in records:
+        r["pareto"] = False
+    for key in {(r["case"], r["device_kind"]) for r in records}:
+        for r in pareto_front([r for r in records if (r["case"], r["device_kind"]) == key]):
+            r["pareto"] = True
