@@ -7,7 +7,10 @@ Examples::
     sphere-newton run cube --particles 20000 --frames 120 --viewer rerun --out cube.rrd
     sphere-newton run dambreak --method pcisph --viewer usd --out dambreak.usda
     sphere-newton run sphere --device cuda:0 --capture --benchmark
-    sphere-newton validate hydrostatic --method wcsph --json
+    sphere-newton validate hydrostatic --method dfsph --json
+    sphere-newton run dambreak --accuracy 0.1
+    sphere-newton bench stability --json
+    sphere-newton bench accuracy --device cuda:0 --json
 
 Options follow Newton's example harness (``--device``, ``--viewer``, ``--num-frames``, ``--output-path``,
 ``--benchmark``); the viewers are file recorders only (``null``, ``rerun`` -> ``.rrd``, ``usd`` -> ``.usda``).
@@ -44,6 +47,16 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``sphere-newton`` (subcommands ``scenes``, ``run``, ``validate``)."""
     parser = argparse.ArgumentParser(
@@ -57,7 +70,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", parents=[common], help="Step a scene for some frames and optionally record it.")
     run.add_argument("scene", metavar="SCENE", help="Scene name (see 'sphere-newton scenes').")
-    run.add_argument("--method", choices=METHODS, default="wcsph", help="Pressure solver (default: wcsph).")
+    run.add_argument("--method", choices=METHODS, default=None, help="Pressure solver (default: wcsph).")
+    run.add_argument("--accuracy", type=_positive_float, default=None,
+                     help="Error target instead of --method/--particles: the cheapest measured configuration.")
+    run.add_argument("--dt", type=_positive_float, default=None, help="Fixed time step [s] (default: adaptive).")
     run.add_argument("--device", default=None, help="Warp device, e.g. cpu or cuda:0 (default: Warp's default).")
     run.add_argument(
         "--frames",
@@ -96,10 +112,23 @@ def build_parser() -> argparse.ArgumentParser:
 
     val = sub.add_parser("validate", parents=[common], help="Run a validation case and report its metrics.")
     val.add_argument("case", metavar="CASE", help="Validation case, e.g. hydrostatic or dambreak.")
-    val.add_argument("--method", choices=METHODS, default="wcsph", help="Pressure solver (default: wcsph).")
+    val.add_argument("--method", choices=METHODS, default=None, help="Pressure solver (default: wcsph).")
     val.add_argument("--device", default=None, help="Warp device (default: Warp's default).")
     val.add_argument("--particles", type=_positive_int, default=None, help="Resolution (default: the case's).")
+    val.add_argument("--accuracy", type=_positive_float, default=None,
+                     help="Error target instead of --method/--particles: the cheapest measured configuration.")
+    val.add_argument("--dt", type=_positive_float, default=None, help="Fixed time step [s] (default: adaptive).")
     val.add_argument("--json", action="store_true", help="Print the result as one JSON object on the last line.")
+
+    bench = sub.add_parser("bench", parents=[common], help="Benchmarks: the stability study, speed vs accuracy.")
+    bench.add_argument("study", choices=("stability", "accuracy"), help="Which benchmark.")
+    bench.add_argument("--device", default=None, help="Warp device (default: Warp's default).")
+    bench.add_argument("--cases", nargs="+", choices=("dambreak", "hydrostatic"), default=["dambreak", "hydrostatic"])
+    bench.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
+    bench.add_argument("--particles", type=_positive_int, nargs="+", default=None,
+                       help="stability: one count per case; accuracy: the resolutions of every case.")
+    bench.add_argument("--out", default="docs", help="Folder for the CSV, JSON and PNG (default: docs).")
+    bench.add_argument("--json", action="store_true", help="Print the records as one JSON list on the last line.")
     return parser
 
 
@@ -159,12 +188,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
             device=args.device,
             worlds=args.worlds,
             capture=args.capture,
+            fixed_dt=args.dt,
+            accuracy=args.accuracy,
             **overrides,
         )
-    except (ValueError, RuntimeError) as e:
+    except (ValueError, RuntimeError, FileNotFoundError) as e:
         return _error(f"cannot build scene {args.scene!r}: {e}")
 
     frame_dt = scene.frame_dt
+    method = scene.fluid.config.method
+    if "choice" in scene.info:
+        c = scene.info["choice"]
+        print(f"accuracy {args.accuracy:g}: {c.method}, {scene.fluid.fluid_count} particles (measured on {c.case}: "
+              f"error {c.expected_error:.3g}, {c.seconds_per_sim_second:.3g} s per simulated s on {c.card})")
     try:
         recorder = _make_recorder(args, scene)
     except OSError as e:
@@ -200,7 +236,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     lost = scene.fluid.diagnostics()["particles_lost"]
     rate = done / stepping if stepping > 0 else math.inf
     print(
-        f"{args.scene} ({args.method}, {scene.model.device}, {args.worlds} world{'s' if args.worlds > 1 else ''}): "
+        f"{args.scene} ({method}, {scene.model.device}, {args.worlds} world{'s' if args.worlds > 1 else ''}): "
         f"{done} frames, {scene.fluid.fluid_count} particles, {done * frame_dt:.4g} s simulated, "
         f"wall {wall:.3f} s (stepping {stepping:.3f} s), {rate:.3g} frames/s, {lost} particles lost"
     )
@@ -244,7 +280,23 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
     if args.case not in CASES:
         return _error(f"unknown validation case {args.case!r}; available: {', '.join(sorted(CASES))}")
-    kwargs = {"method": args.method, "device": args.device}
+    if args.accuracy is not None:
+        if args.method is not None or args.particles is not None:
+            return _error("give either --accuracy or --method/--particles, not both")
+        from .bench.front import cheapest_configuration
+
+        import warp as wp
+
+        try:
+            choice = cheapest_configuration(args.case, args.accuracy, "cuda" if wp.get_device(args.device).is_cuda
+                                            else "cpu")
+        except (ValueError, FileNotFoundError) as e:
+            return _error(str(e))
+        args.method, args.particles = choice.method, choice.particles
+        print(f"accuracy {args.accuracy:g}: {choice.method}, {choice.particles} particles (measured error "
+              f"{choice.expected_error:.3g}, {choice.seconds_per_sim_second:.3g} s per simulated s on {choice.card})")
+    args.method = args.method or "wcsph"
+    kwargs = {"method": args.method, "device": args.device, "fixed_dt": args.dt}
     if args.particles is not None:
         kwargs["particles"] = args.particles
     bar = _progress_bar(None, args.case)
@@ -280,10 +332,84 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .bench import report
+
+    out = Path(args.out)
+    if args.study == "stability":
+        from .bench.stability import stability_study, summarize
+
+        particles = None
+        if args.particles:
+            if len(args.particles) != len(args.cases):
+                return _error("bench stability: give one --particles count per case")
+            particles = dict(zip(args.cases, args.particles, strict=True))
+
+        def progress(r):
+            state = f"stable, error {r['error']:.4g}" if r["stable"] else f"FAILED: {r['failure']}"
+            print(f"  {r['case']:<11} {r['method']:<6} dt {r['dt']:.3e} s: {state} ({r['wall_seconds']:.0f} s)",
+                  flush=True)
+
+        runs = stability_study(args.cases, args.methods, args.device, particles, progress)
+        rows = summarize(runs)
+        cols = ["case", "method", "particles", "largest_stable_dt", "dt_vs_wcsph", "error_at_largest", "failed_dt",
+                "failure", "detection"]
+        print(report.format_table(rows, cols))
+        report.write_csv(out / "stability_runs.csv", runs,
+                         ["case", "method", "particles", "dt_requested", "dt", "stable", "error", "failure",
+                          "detection", "iterations_per_substep", "density_error_worst", "wall_seconds"])
+        report.write_csv(out / "stability.csv", rows, cols)
+        report.write_json(out / "stability.json", {"summary": rows, "runs": runs})
+        if report.plot_stability(runs, out / "stability.png"):
+            print(f"wrote {out / 'stability.png'}")
+        if args.json:
+            print(json.dumps(rows, default=_json_default))
+        return 0
+
+    from .bench.accuracy import CSV_FIELDS, accuracy_sweep, mark_pareto
+    from .bench.front import FRONT_CSV
+
+    resolutions = None
+    if args.particles:
+        resolutions = {case: tuple(args.particles) for case in args.cases}
+
+    def progress(r):
+        got = f"error {r['error']:.4g}, {r['seconds_per_sim_second']:.4g} s/sim-s" if r["error"] is not None else (
+            f"FAILED: {r['failure']}")
+        print(f"  {r['case']:<11} {r['method']:<6} {r['particles']:>7} particles on {r['card']}: {got}", flush=True)
+
+    records = accuracy_sweep(args.device, args.cases, args.methods, resolutions, progress)
+    # keep the points other machines measured (the chart holds CPU and GPU runs side by side)
+    previous = out / "accuracy.json"
+    cards = {r["card"] for r in records}
+    if previous.exists():
+        kept = [r for r in json.loads(previous.read_text()) if r["card"] not in cards]
+        records = kept + records
+    mark_pareto(records)
+    cmd = "sphere-newton bench accuracy" + (f" --device {args.device}" if args.device else "")
+    for r in records:
+        r.setdefault("command", cmd)
+    fields = [*CSV_FIELDS, "command"]
+    report.write_csv(out / "accuracy.csv", records, fields)
+    report.write_json(previous, records)
+    if out.resolve() == FRONT_CSV.parents[3] / "docs":  # a source checkout's docs: refresh the shipped copy
+        report.write_csv(FRONT_CSV, records, fields)
+    print(report.format_table(records, ["card", "case", "method", "particles", "error", "seconds_per_sim_second",
+                                        "dt_mean", "pareto"]))
+    if report.plot_pareto(records, out / "accuracy_pareto.png"):
+        print(f"wrote {out / 'accuracy_pareto.png'}")
+    if args.json:
+        print(json.dumps(records, default=_json_default))
+    return 0
+
+
 COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "scenes": _cmd_scenes,
     "run": _cmd_run,
     "validate": _cmd_validate,
+    "bench": _cmd_bench,
 }
 
 

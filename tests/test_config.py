@@ -27,6 +27,13 @@ import newton
         ("support_radius", 0.0),
         ("speed_of_sound", float("nan")),
         ("check_interval", 1.5),
+        ("dfsph_tolerance", 0.5),
+        ("dfsph_max_iterations", 0),
+        ("dfsph_divergence_tolerance", 0.0),
+        ("dfsph_warm_start", 1),
+        ("iteration_target", -1),
+        ("max_density_error", 0.0),
+        ("max_particles_lost", -1),
     ],
 )
 def test_bad_config_names_field(field, value):

@@ -1,23 +1,29 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Martin & Moyce dam break at CI resolution: surge front, particle conservation."""
+"""Martin & Moyce dam break at CI resolution: surge front, particle conservation, methods agree."""
 
 import numpy as np
+import pytest
 
 from sphere_newton.validation import validate_dambreak
 
+_RESULTS = {}
 
-def test_dambreak_surge_front_wcsph():
-    r = validate_dambreak(method="wcsph", particles=2000)
+
+def _result(method):
+    if method not in _RESULTS:
+        _RESULTS[method] = validate_dambreak(method=method, particles=2000)
+    return _RESULTS[method]
+
+
+@pytest.mark.parametrize("method", ["wcsph", "pcisph", "dfsph"])
+def test_dambreak_surge_front(method):
+    r = _result(method)
     assert r["surge_front_error_mean"] <= 0.10, r["surge_front_error_mean"]
     assert r["particles_lost"] == 0
-    # the front only advances
     z = np.asarray(r["Z_series"])
-    assert np.all(np.diff(z) >= -1e-6)
+    assert np.all(np.diff(z) >= -1e-6)  # the front only advances
     assert r["passed"]
 
 
-def test_dambreak_surge_front_pcisph():
-    r = validate_dambreak(method="pcisph", particles=2000)
-    assert r["surge_front_error_mean"] <= 0.10, r["surge_front_error_mean"]
-    assert r["particles_lost"] == 0
-    assert r["passed"]
+def test_dfsph_front_matches_wcsph():
+    assert abs(_result("dfsph")["surge_front_error_mean"] - _result("wcsph")["surge_front_error_mean"]) <= 0.01

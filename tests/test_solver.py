@@ -60,7 +60,7 @@ def test_two_worlds_match_single_world_runs():
     assert np.abs(x_both[world == 0] - x_both[world == 1]).max() > 1e-3
 
 
-@pytest.mark.parametrize("method", ["wcsph", "pcisph"])
+@pytest.mark.parametrize("method", ["wcsph", "pcisph", "dfsph"])
 def test_captured_step_equals_uncaptured(method):
     ref = make_scene("hydrostatic", particles=256, method=method, device="cpu")
     cap = make_scene("hydrostatic", particles=256, method=method, device="cpu", capture=True)

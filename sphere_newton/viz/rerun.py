@@ -22,7 +22,10 @@ METRICS = {
     "metrics/dt": "dt",
     "metrics/substeps": "substeps",
     "metrics/iterations": "iterations",
+    "metrics/iterations_step": "iterations_step",
     "metrics/pressure_solver_error": "pressure_solver_error",
+    "metrics/divergence_iterations": "divergence_iterations",
+    "metrics/divergence_error": "divergence_error",
     "metrics/particles_lost": "particles_lost",
 }
 
