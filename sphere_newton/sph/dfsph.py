@@ -40,6 +40,10 @@ from .diagnostics import (
     S_ITER_TOTAL,
     S_PC_COND,
     diverged,
+    fold_max,
+    fold_sum,
+    stripe_add,
+    stripe_max,
 )
 from .kernels import kernel_grad
 from .params import FluidParams, is_fluid, wall_support_accel
@@ -173,15 +177,15 @@ def dfsph_error(
         err = dt * wp.max(e, 0.0) / rho0
     kappa[i] = new - old
     kappa_sum[i] = new
-    wp.atomic_add(stats, F_ERR_SUM, err)
-    wp.atomic_max(stats, F_ERR_MAX, err)
+    stripe_add(stats, F_ERR_SUM, tid, err)
+    stripe_max(stats, F_ERR_MAX, tid, err)
 
 
 @wp.kernel
 def dfsph_check(params: FluidParams, mode: int, status: wp.array[wp.int32], stats: wp.array[wp.float32]):
-    count = wp.max(stats[F_COUNT], 1.0)
-    err = stats[F_ERR_SUM] / count
-    worst = stats[F_ERR_MAX]
+    count = wp.max(fold_sum(stats, F_COUNT), 1.0)
+    err = fold_sum(stats, F_ERR_SUM) / count
+    worst = fold_max(stats, F_ERR_MAX)
     stats[F_ERR_SUM] = 0.0
     stats[F_ERR_MAX] = 0.0
     it = int(0)

@@ -43,8 +43,61 @@ F_ERR_MAX = wp.constant(13)  # largest predicted compression of the current pres
 F_DIV_ERR = wp.constant(14)  # DFSPH: mean divergence error dt max(Drho/Dt, 0) / rho0 of the last iteration
 F_DT_ITER = wp.constant(15)  # PCISPH/DFSPH: substep cap from the iteration count (dfsph.adapt_dt_to_iterations)
 STATS_SIZE = 16
+STRIPES = wp.constant(128)
+"""Per-particle reductions (sums, maxima) go to one of ``STRIPES`` copies of ``stats`` (``stats[stripe *
+STATS_SIZE + slot]``), chosen by thread, so that a GPU's threads do not all hit one address; the single-thread
+kernels :func:`fold_sum`/:func:`fold_max` them into copy 0 before reading."""
+REDUCED_SUM_SLOTS = ("F_COUNT", "F_ERR_SUM", "F_ERR_SUM_DENSITY")
+REDUCED_MAX_SLOTS = ("F_VMAX", "F_AMAX", "F_RHO_MAX", "F_ERR_MAX")
 
 NO_SUBSTEP = 2**30
+
+
+@wp.func
+def stripe_add(stats: wp.array[wp.float32], slot: int, tid: int, value: float):
+    wp.atomic_add(stats, (tid % STRIPES) * STATS_SIZE + slot, value)
+
+
+@wp.func
+def stripe_max(stats: wp.array[wp.float32], slot: int, tid: int, value: float):
+    wp.atomic_max(stats, (tid % STRIPES) * STATS_SIZE + slot, value)
+
+
+@wp.func
+def fold_sum(stats: wp.array[wp.float32], slot: int) -> float:
+    """Sum the stripes of ``slot`` into copy 0 (single-thread kernels only) and return it."""
+    total = stats[slot]
+    for k in range(1, STRIPES):
+        total += stats[k * STATS_SIZE + slot]
+        stats[k * STATS_SIZE + slot] = 0.0
+    stats[slot] = total
+    return total
+
+
+@wp.func
+def fold_max(stats: wp.array[wp.float32], slot: int) -> float:
+    """The largest of the stripes of ``slot``, into copy 0 (single-thread kernels only)."""
+    best = stats[slot]
+    for k in range(1, STRIPES):
+        best = wp.max(best, stats[k * STATS_SIZE + slot])
+        stats[k * STATS_SIZE + slot] = 0.0
+    stats[slot] = best
+    return best
+
+
+def fold_host(stats) -> "np.ndarray":
+    """Host copy of ``stats`` with the stripes folded (the reduced slots summed or maximised)."""
+    import numpy as np
+
+    a = np.asarray(stats).reshape(int(STRIPES), STATS_SIZE)
+    out = a[0].copy()
+    for name in REDUCED_SUM_SLOTS:
+        slot = int(globals()[name])
+        out[slot] = a[:, slot].sum()
+    for name in REDUCED_MAX_SLOTS:
+        slot = int(globals()[name])
+        out[slot] = a[:, slot].max()
+    return out
 
 
 class SimulationDivergedError(RuntimeError):

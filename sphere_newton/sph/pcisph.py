@@ -23,7 +23,21 @@ import warp as wp
 
 from .boundary import Colliders, sample_colliders
 from .dfsph import adapt_dt_to_iterations
-from .diagnostics import F_COUNT, F_DT, F_ERR_MAX, F_ERR_MEAN, F_ERR_SUM, S_ITER, S_ITER_TOTAL, S_PC_COND, diverged
+from .diagnostics import (
+    F_COUNT,
+    F_DT,
+    F_ERR_MAX,
+    F_ERR_MEAN,
+    F_ERR_SUM,
+    S_ITER,
+    S_ITER_TOTAL,
+    S_PC_COND,
+    diverged,
+    fold_max,
+    fold_sum,
+    stripe_add,
+    stripe_max,
+)
 from .kernels import kernel_grad, kernel_w
 from .params import BOUNDARY_PRESSURE, FluidParams, is_fluid, wall_support_accel
 
@@ -95,8 +109,8 @@ def pcisph_correct_pressure(
     delta = 1.0 / response
     pressure[i] = wp.max(pressure[i] + delta * (rho - rho0), 0.0)
     err = wp.max(rho - rho0, 0.0) / rho0
-    wp.atomic_add(stats, F_ERR_SUM, err)
-    wp.atomic_max(stats, F_ERR_MAX, err)
+    stripe_add(stats, F_ERR_SUM, tid, err)
+    stripe_max(stats, F_ERR_MAX, tid, err)
 
 
 @wp.kernel
@@ -143,11 +157,11 @@ def pcisph_check(params: FluidParams, status: wp.array[wp.int32], stats: wp.arra
     it = status[S_ITER] + 1
     status[S_ITER] = it
     wp.atomic_add(status, S_ITER_TOTAL, 1)
-    count = wp.max(stats[F_COUNT], 1.0)
-    err = stats[F_ERR_SUM] / count
+    count = wp.max(fold_sum(stats, F_COUNT), 1.0)
+    err = fold_sum(stats, F_ERR_SUM) / count
     stats[F_ERR_MEAN] = err
     stats[F_ERR_SUM] = 0.0
-    worst = stats[F_ERR_MAX]
+    worst = fold_max(stats, F_ERR_MAX)
     stats[F_ERR_MAX] = 0.0
     unconverged = err > params.pc_tolerance or worst > params.pc_max_error
     go = it < params.pc_min_iter or (unconverged and it < params.pc_max_iter)

@@ -49,9 +49,15 @@ from .diagnostics import (
     S_SUBSTEP,
     STATS_SIZE,
     STATUS_SIZE,
+    STRIPES,
     SimulationDivergedError,
     diverged,
     flag_divergence,
+    fold_host,
+    fold_max,
+    fold_sum,
+    stripe_add,
+    stripe_max,
     vec_finite,
 )
 from .dfsph import DFSPHSolver, dfsph_factor
@@ -76,6 +82,7 @@ from .wcsph import tait_pressure, wcsph_forces
 @wp.kernel
 def begin_step(dt: float, status: wp.array[wp.int32], stats: wp.array[wp.float32]):
     stats[F_REMAINING] = dt
+    fold_max(stats, F_VMAX)
     stats[F_VMAX] = 0.0
     status[S_STEP_SUBSTEPS] = 0
     status[S_ITER_TOTAL] = 0
@@ -93,7 +100,7 @@ def reduce_speed(
 ):
     i = wp.tid()
     if is_fluid(flags, rest_density, i):
-        wp.atomic_max(stats, F_VMAX, wp.length(v[i]))
+        stripe_max(stats, F_VMAX, i, wp.length(v[i]))
 
 
 @wp.kernel
@@ -109,6 +116,11 @@ def choose_dt(
     force criterion ``0.25 sqrt(l / a_max)``, ``dt_max``, and for PCISPH and DFSPH the iteration-count cap;
     then split what is left of the step evenly (or, for an unrolled step, into the ``fixed_left`` substeps
     still to come)."""
+    fold_sum(stats, F_COUNT)
+    fold_sum(stats, F_ERR_SUM_DENSITY)
+    fold_max(stats, F_RHO_MAX)
+    fold_max(stats, F_VMAX)
+    fold_max(stats, F_AMAX)
     if params.max_density_error > 0.0 and stats[F_COUNT] > 0.0:
         mean_error = stats[F_ERR_SUM_DENSITY] / stats[F_COUNT]  # of the substep before
         if mean_error > params.max_density_error:
@@ -233,9 +245,9 @@ def compute_density(
     if dfsph:
         factor[i] = dfsph_factor(grad_sum, grad2_sum, grad, rho0)
     ratio = rho / rho0
-    wp.atomic_max(stats, F_RHO_MAX, ratio)
-    wp.atomic_add(stats, F_COUNT, 1.0)
-    wp.atomic_add(stats, F_ERR_SUM_DENSITY, wp.max(ratio - 1.0, 0.0))
+    stripe_max(stats, F_RHO_MAX, tid, ratio)
+    stripe_add(stats, F_COUNT, tid, 1.0)
+    stripe_add(stats, F_ERR_SUM_DENSITY, tid, wp.max(ratio - 1.0, 0.0))
     if not wp.isfinite(rho):
         flag_divergence(status, stats, S_NAN, rho)
     elif ratio > params.max_density_ratio:
@@ -279,7 +291,7 @@ def nonpressure_forces(
                 continue
             a += artificial_viscosity_pair(params, xij, vi - v[j], rho_i, density[j], mass[j])
     accel[i] = a
-    wp.atomic_max(stats, F_AMAX, wp.length(a))
+    stripe_max(stats, F_AMAX, tid, wp.length(a))
 
 
 @wp.func
@@ -393,7 +405,7 @@ def advance_position(
                 vi -= vn * n
     x[i] = xi
     v[i] = vi
-    wp.atomic_max(stats, F_VMAX, wp.length(vi))
+    stripe_max(stats, F_VMAX, i, wp.length(vi))
     if params.has_domain != 0:
         lo = params.domain_lower
         hi = params.domain_upper
@@ -569,7 +581,7 @@ class SolverSPH(SolverBase, CouplingInterface):
         status = np.zeros(STATUS_SIZE, np.int32)
         status[S_BAD_SUBSTEP] = NO_SUBSTEP
         self.status = wp.array(status, dtype=wp.int32, device=device)
-        stats = np.zeros(STATS_SIZE, np.float32)
+        stats = np.zeros(STATS_SIZE * STRIPES, np.float32)
         stats[F_DT_ITER] = config.dt_max
         self.stats = wp.array(stats, dtype=wp.float32, device=device)
         self.status_cond = self.status[S_COND : S_COND + 1]
@@ -754,7 +766,7 @@ class SolverSPH(SolverBase, CouplingInterface):
     def diagnostics(self) -> dict:
         """Host copy of the solver's counters (synchronises the device)."""
         status = self.status.numpy()
-        stats = self.stats.numpy()
+        stats = fold_host(self.stats.numpy())
         count = max(float(stats[F_COUNT]), 1.0)
         return {
             "substeps": int(status[S_STEP_SUBSTEPS]),

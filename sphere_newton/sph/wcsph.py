@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from .diagnostics import F_AMAX
+from .diagnostics import F_AMAX, stripe_max
 from .kernels import kernel_grad
 from .params import FluidParams, is_fluid, wall_support_accel
 from .viscosity import VISC_ARTIFICIAL, artificial_viscosity
@@ -73,4 +73,4 @@ def wcsph_forces(
     a -= pr_i * rho0 * wall_grad[i]  # the exact gradient of the wall's density term (boundary.py)
     a += wall_support_accel(pi, rho_i, rho0, wall_support[i], g, params.h)
     accel[i] = a
-    wp.atomic_max(stats, F_AMAX, wp.length(a))
+    stripe_max(stats, F_AMAX, tid, wp.length(a))
