@@ -187,3 +187,17 @@ def test_unrolled_captured_step_equals_unrolled_step():
     ref.fluid.fixed_substeps = n - 3
     ref.stepper.step()
     assert ref.fluid.diagnostics()["substeps_needed"] > n - 3
+
+
+@pytest.mark.parametrize("method", ["wcsph", "pcisph", "dfsph"])
+def test_neighbor_search_variants_agree(method):
+    runs = {}
+    for variant in ("hashgrid", "sorted"):
+        scene = make_scene("dambreak", particles=512, method=method, device="cpu", neighbor_search=variant)
+        for _ in range(4):
+            scene.stepper.step()
+        runs[variant] = (scene.state.particle_q.numpy(), scene.state.sph.density.numpy(), scene.fluid.diagnostics())
+    (x0, rho0, d0), (x1, rho1, d1) = runs["hashgrid"], runs["sorted"]
+    np.testing.assert_allclose(x1, x0, atol=1e-5)  # the same particles, in the user's order
+    np.testing.assert_allclose(rho1, rho0, rtol=1e-4)
+    assert d0["substeps_total"] == d1["substeps_total"]

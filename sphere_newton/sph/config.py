@@ -10,6 +10,7 @@ METHODS = ("wcsph", "pcisph", "dfsph")
 KERNELS = ("cubic", "wendland_c2")
 VISCOSITY_MODELS = ("artificial", "xsph", "none")
 BOUNDARY_MODES = ("pressure", "simple")
+NEIGHBOR_SEARCHES = ("hashgrid", "sorted")
 
 
 def _check_choice(name: str, value: str, allowed: tuple[str, ...]) -> None:
@@ -49,6 +50,10 @@ class SPHConfig:
     """Numerical speed of sound c0 [m/s] (WCSPH stiffness and the artificial viscosity scale)."""
     tait_exponent: float = 7.0
     """Exponent gamma of the Tait equation p = rho0 c0^2 / gamma ((rho/rho0)^gamma - 1)."""
+
+    neighbor_search: str = "hashgrid"
+    """Neighbour search: ``"hashgrid"`` (Warp's HashGrid over the particles in place) or ``"sorted"`` (the same
+    grid over copies of the particle arrays reordered by cell each step, so neighbours are read coalesced)."""
 
     viscosity: str = "artificial"
     """``"artificial"`` (Monaghan 1992, approaching pairs), ``"xsph"`` (velocity smoothing) or ``"none"``."""
@@ -119,6 +124,7 @@ class SPHConfig:
         _check_choice("kernel", self.kernel, KERNELS)
         _check_choice("viscosity", self.viscosity, VISCOSITY_MODELS)
         _check_choice("boundary", self.boundary, BOUNDARY_MODES)
+        _check_choice("neighbor_search", self.neighbor_search, NEIGHBOR_SEARCHES)
         if self.support_radius is not None:
             _check_range("support_radius", self.support_radius, 0.0, None, lo_open=True)
         if self.speed_of_sound is not None:

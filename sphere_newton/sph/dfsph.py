@@ -238,24 +238,24 @@ class DFSPHSolver:
         self.kappa_density = wp.zeros(n, dtype=float, device=device)
         self.kappa_divergence = wp.zeros(n, dtype=float, device=device)
 
-    def _solve(self, mode: int, kappa_sum: wp.array, v: wp.array, x: wp.array, density: wp.array) -> None:
+    def _solve(self, mode: int, kappa_sum: wp.array, v: wp.array, view) -> None:
         s = self.solver
         model = s.model
         n = model.particle_count
         cfg = s.config
         warm = 0.5 if cfg.dfsph_warm_start else 0.0
-        flags, world, mass = model.particle_flags, model.particle_world, model.particle_mass
-        wp.launch(dfsph_begin, dim=n, inputs=[warm, mode, flags, s.rest_density, s.status, kappa_sum, self.kappa],
+        x, density = view.x, view.density
+        flags, world, mass, rest_density = view.flags, view.world, view.mass, view.rest_density
+        wp.launch(dfsph_begin, dim=n, inputs=[warm, mode, flags, rest_density, s.status, kappa_sum, self.kappa],
                   device=model.device)
-        apply_inputs = [s.params, s.grid.id, x, mass, flags, world, s.rest_density, s.wall_grad, self.kappa, s.stats,
-                        v]
+        apply_inputs = [s.params, s.grid.id, x, mass, flags, world, rest_density, s.wall_grad, self.kappa, s.stats, v]
         if warm > 0.0:
             wp.launch(dfsph_apply, dim=n, inputs=apply_inputs, device=model.device)
 
         def iteration():
             wp.launch(
                 dfsph_error, dim=n,
-                inputs=[s.params, mode, s.grid.id, x, v, mass, flags, world, s.rest_density, density, s.wall_grad,
+                inputs=[s.params, mode, s.grid.id, x, v, mass, flags, world, rest_density, density, s.wall_grad,
                         s.dfsph_factor, s.stats, kappa_sum, self.kappa],
                 device=model.device,
             )
@@ -264,27 +264,28 @@ class DFSPHSolver:
 
         wp.capture_while(s.status_pc_cond, iteration)
 
-    def correct_divergence(self, x: wp.array, v: wp.array, density: wp.array) -> None:
-        """Make ``v`` divergence-free where the fluid is at rest density (in place)."""
-        self._solve(DIVERGENCE_SOLVE, self.kappa_divergence, v, x, density)
+    def correct_divergence(self, view) -> None:
+        """Make ``view.v`` divergence-free where the fluid is at rest density (in place)."""
+        self._solve(DIVERGENCE_SOLVE, view.kappa_divergence, view.v, view)
 
-    def correct_density(self, x: wp.array, v_pred: wp.array, density: wp.array) -> None:
+    def correct_density(self, view, v_pred: wp.array) -> None:
         """Correct the predicted velocities ``v_pred`` so the predicted density is at rest (in place)."""
-        self._solve(DENSITY_SOLVE, self.kappa_density, v_pred, x, density)
+        self._solve(DENSITY_SOLVE, view.kappa_density, v_pred, view)
 
-    def add_wall_support(self, density: wp.array, pressure: wp.array) -> None:
-        """Add the hydrostatic wall-pressure acceleration to the solver's non-pressure acceleration."""
+    def add_wall_support(self, view) -> None:
+        """Add the hydrostatic wall-pressure acceleration (of the last substep's pressure) to the solver's
+        non-pressure acceleration."""
         s = self.solver
         model = s.model
         wp.launch(dfsph_wall_support, dim=model.particle_count,
-                  inputs=[s.params, model.particle_flags, model.particle_world, s.rest_density, density, pressure,
+                  inputs=[s.params, view.flags, view.world, view.rest_density, view.density, view.pressure,
                           s.wall_support, model.gravity, s.accel], device=model.device)
 
-    def pressure(self, density: wp.array, out: wp.array) -> None:
-        """The pressure of the density solve, ``p_i = k_i rho_i^2`` [Pa], into ``out``."""
+    def pressure(self, view) -> None:
+        """The pressure of the density solve, ``p_i = k_i rho_i^2`` [Pa], into ``view.pressure``."""
         s = self.solver
         wp.launch(dfsph_pressure, dim=s.model.particle_count,
-                  inputs=[s.model.particle_flags, s.rest_density, self.kappa_density, density, out],
+                  inputs=[view.flags, view.rest_density, view.kappa_density, view.density, view.pressure],
                   device=s.model.device)
 
 

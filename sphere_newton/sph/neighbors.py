@@ -22,5 +22,6 @@ class NeighborSearch:
         self.grid = wp.HashGrid(dim, dim, dim, device=model.device)
         self.grid.reserve(max(model.particle_count, 1), with_groups=True)
 
-    def build(self, points: wp.array) -> None:
-        self.grid.build(points, self.radius, groups=self.model.particle_world)
+    def build(self, points: wp.array, groups: wp.array) -> None:
+        """Rebuild over ``points``, grouped by world (``groups``, one world index per point)."""
+        self.grid.build(points, self.radius, groups=groups)

@@ -183,10 +183,14 @@ class PCISPHPressure:
         self.x_pred = wp.zeros(n, dtype=wp.vec3, device=device)
         self.accel_p = wp.zeros(n, dtype=wp.vec3, device=device)
 
-    def solve(self, x, v, pressure, body_q):
+    def solve(self, view, body_q):
+        """Iterate the pressures of ``view`` (a :class:`~sphere_newton.sph.reorder.ParticleView`); returns the
+        pressure acceleration."""
         s = self.solver
         model = s.model
         n = model.particle_count
+        x, v, pressure = view.x, view.v, view.pressure
+        mass, flags, world, rest_density = view.mass, view.flags, view.world, view.rest_density
         wp.launch(pcisph_begin, dim=n, inputs=[s.status, pressure, self.accel_p], device=model.device)
 
         def iteration():
@@ -194,14 +198,14 @@ class PCISPHPressure:
                       device=model.device)
             wp.launch(
                 pcisph_correct_pressure, dim=n,
-                inputs=[s.params, s.colliders, body_q, s.grid.id, x, self.x_pred, model.particle_mass,
-                        model.particle_flags, model.particle_world, s.rest_density, s.wall_grad, s.stats, pressure],
+                inputs=[s.params, s.colliders, body_q, s.grid.id, x, self.x_pred, mass, flags, world, rest_density,
+                        s.wall_grad, s.stats, pressure],
                 device=model.device,
             )
             wp.launch(
                 pcisph_pressure_accel, dim=n,
-                inputs=[s.params, s.grid.id, x, model.particle_mass, model.particle_flags, model.particle_world,
-                        s.rest_density, pressure, s.wall_grad, s.wall_support, model.gravity, self.accel_p],
+                inputs=[s.params, s.grid.id, x, mass, flags, world, rest_density, pressure, s.wall_grad,
+                        s.wall_support, model.gravity, self.accel_p],
                 device=model.device,
             )
             wp.launch(pcisph_check, dim=1, inputs=[s.params, s.status, s.stats], device=model.device)

@@ -75,6 +75,7 @@ from .params import (
     is_fluid,
 )
 from .pcisph import PCISPHPressure
+from .reorder import CellReorder, ParticleView
 from .viscosity import VISC_ARTIFICIAL, VISCOSITY_IDS, artificial_viscosity, xsph_term
 from .wcsph import tait_pressure, wcsph_forces
 
@@ -592,6 +593,9 @@ class SolverSPH(SolverBase, CouplingInterface):
         self.dfsph = DFSPHSolver(self) if dfsph else None
         if dfsph and not xsph:
             self.v_new = wp.zeros(m, dtype=wp.vec3, device=device)  # DFSPH's predicted velocities v*
+        self._no_kappa = wp.zeros(1, dtype=float, device=device)
+        self.reorder = CellReorder(model, m if dfsph else 1) if config.neighbor_search == "sorted" else None
+        self.view: ParticleView | None = None
         self._steps = 0
         self.fixed_substeps: int | None = None
         """If set, ``step`` runs exactly this many equal substeps, unrolled, instead of the device loop.
@@ -643,40 +647,55 @@ class SolverSPH(SolverBase, CouplingInterface):
         # the largest speed for the first substep's CFL step; later substeps get it from advance_position
         wp.launch(reduce_speed, dim=model.particle_count,
                   inputs=[state_out.particle_qd, model.particle_flags, self.rest_density, self.stats], device=device)
+        view = self._state_view(state_out)
+        if self.reorder is not None:
+            self.neighbors.build(view.x, view.world)
+            view = self.reorder.gather(self.grid, view, model.particle_count)
+        self.view = view
         if self.fixed_substeps:
             for k in range(self.fixed_substeps):
-                self._substep(state_out, body_q, float(dt), self.fixed_substeps - k)
+                self._substep(view, body_q, float(dt), self.fixed_substeps - k)
         else:
-            wp.capture_while(self.status_cond, self._substep, state=state_out, body_q=body_q, dt=float(dt))
+            wp.capture_while(self.status_cond, self._substep, view=view, body_q=body_q, dt=float(dt))
+        if self.reorder is not None:
+            self.reorder.scatter(self._state_view(state_out), model.particle_count)
         self._steps += 1
         if not device.is_capturing and self._steps % self.config.check_interval == 0:
             self.raise_if_diverged()
 
-    def _substep(self, state: newton.State, body_q: wp.array, dt: float, fixed_left: int = 0) -> None:
+    def _state_view(self, state: newton.State) -> ParticleView:
+        """The state's and model's own arrays (what the step reads and writes without reordering)."""
+        model = self.model
+        kd = self.dfsph.kappa_density if self.dfsph is not None else self._no_kappa
+        kv = self.dfsph.kappa_divergence if self.dfsph is not None else self._no_kappa
+        return ParticleView(state.particle_q, state.particle_qd, state.sph.density, state.sph.pressure,
+                            model.particle_mass, model.particle_flags, model.particle_world, self.rest_density, kd, kv)
+
+    def _substep(self, view: ParticleView, body_q: wp.array, dt: float, fixed_left: int = 0) -> None:
         model = self.model
         device = model.device
         n = model.particle_count
-        x, v = state.particle_q, state.particle_qd
-        density, pressure = state.sph.density, state.sph.pressure
+        x, v = view.x, view.v
+        density, pressure = view.density, view.pressure
         p, c = self.params, self.colliders
-        flags, world, mass = model.particle_flags, model.particle_world, model.particle_mass
+        flags, world, mass, rest_density = view.flags, view.world, view.mass, view.rest_density
         wp.launch(choose_dt, dim=1, inputs=[p, dt, self.gravity_magnitude, fixed_left, self.status, self.stats],
                   device=device)
-        self.neighbors.build(x)
+        self.neighbors.build(x, world)
         grid = self.grid.id
         wp.launch(
             compute_density, dim=n,
-            inputs=[p, c, body_q, grid, x, mass, flags, world, self.rest_density, self.status, self.stats, density,
+            inputs=[p, c, body_q, grid, x, mass, flags, world, rest_density, self.status, self.stats, density,
                     pressure, self.wall_grad, model.gravity, self.wall_support, self.dfsph_factor],
             device=device,
         )
         if self.dfsph is not None:
-            self._dfsph_substep(state, body_q)
+            self._dfsph_substep(view, body_q)
             return
         if self.config.method == "wcsph":
             wp.launch(
                 wcsph_forces, dim=n,
-                inputs=[p, grid, x, v, mass, flags, world, self.rest_density, density, pressure, self.wall_grad,
+                inputs=[p, grid, x, v, mass, flags, world, rest_density, density, pressure, self.wall_grad,
                         self.wall_support, model.gravity, self.stats, self.accel],
                 device=device,
             )
@@ -684,60 +703,60 @@ class SolverSPH(SolverBase, CouplingInterface):
         else:
             wp.launch(
                 nonpressure_forces, dim=n,
-                inputs=[p, grid, x, v, mass, flags, world, self.rest_density, density, model.gravity, self.stats,
+                inputs=[p, grid, x, v, mass, flags, world, rest_density, density, model.gravity, self.stats,
                         self.accel],
                 device=device,
             )
-            accel_p = self.pressure_solver.solve(x, v, pressure, body_q)
+            accel_p = self.pressure_solver.solve(view, body_q)
         use_smoothed = 0
         if self.v_smooth is not None:
             wp.launch(advance_velocity, dim=n,
-                      inputs=[flags, self.rest_density, self.stats, self.accel, accel_p, v, self.v_new], device=device)
+                      inputs=[flags, rest_density, self.stats, self.accel, accel_p, v, self.v_new], device=device)
             wp.launch(xsph_smooth, dim=n,
-                      inputs=[p, grid, x, self.v_new, mass, flags, world, self.rest_density, density, self.v_smooth],
+                      inputs=[p, grid, x, self.v_new, mass, flags, world, rest_density, density, self.v_smooth],
                       device=device)
             use_smoothed = 1
         v_smoothed = self.v_smooth if use_smoothed else self.v_new
         wp.launch(
             advance_position, dim=n,
-            inputs=[p, c, body_q, self.rest_density, world, self.accel, accel_p, v_smoothed, use_smoothed,
+            inputs=[p, c, body_q, rest_density, world, self.accel, accel_p, v_smoothed, use_smoothed,
                     self.status, self.stats, flags, x, v],
             device=device,
         )
 
-    def _dfsph_substep(self, state: newton.State, body_q: wp.array) -> None:
+    def _dfsph_substep(self, view: ParticleView, body_q: wp.array) -> None:
         """DFSPH after the densities: divergence solve on v, non-pressure forces, v* = v + dt a, density solve
         on v*, then positions from v* (XSPH-smoothed if asked)."""
         model = self.model
         device = model.device
         n = model.particle_count
-        x, v = state.particle_q, state.particle_qd
-        density = state.sph.density
+        x, v = view.x, view.v
+        density = view.density
         p = self.params
-        flags, world, mass = model.particle_flags, model.particle_world, model.particle_mass
+        flags, world, mass, rest_density = view.flags, view.world, view.mass, view.rest_density
         grid = self.grid.id
-        self.dfsph.correct_divergence(x, v, density)
+        self.dfsph.correct_divergence(view)
         wp.launch(
             nonpressure_forces, dim=n,
-            inputs=[p, grid, x, v, mass, flags, world, self.rest_density, density, model.gravity, self.stats,
+            inputs=[p, grid, x, v, mass, flags, world, rest_density, density, model.gravity, self.stats,
                     self.accel],
             device=device,
         )
         if self.config.boundary == "pressure":
-            self.dfsph.add_wall_support(density, state.sph.pressure)
+            self.dfsph.add_wall_support(view)
         wp.launch(advance_velocity, dim=n,
-                  inputs=[flags, self.rest_density, self.stats, self.accel, self.accel_p, v, self.v_new], device=device)
-        self.dfsph.correct_density(x, self.v_new, density)
-        self.dfsph.pressure(density, state.sph.pressure)
+                  inputs=[flags, rest_density, self.stats, self.accel, self.accel_p, v, self.v_new], device=device)
+        self.dfsph.correct_density(view, self.v_new)
+        self.dfsph.pressure(view)
         v_final = self.v_new
         if self.v_smooth is not None:
             wp.launch(xsph_smooth, dim=n,
-                      inputs=[p, grid, x, self.v_new, mass, flags, world, self.rest_density, density, self.v_smooth],
+                      inputs=[p, grid, x, self.v_new, mass, flags, world, rest_density, density, self.v_smooth],
                       device=device)
             v_final = self.v_smooth
         wp.launch(
             advance_position, dim=n,
-            inputs=[p, self.colliders, body_q, self.rest_density, world, self.accel, self.accel_p, v_final, 1,
+            inputs=[p, self.colliders, body_q, rest_density, world, self.accel, self.accel_p, v_final, 1,
                     self.status, self.stats, flags, x, v],
             device=device,
         )
@@ -752,8 +771,8 @@ class SolverSPH(SolverBase, CouplingInterface):
         pts = wp.array(np.asarray(points, dtype=np.float32).reshape(-1, 3), dtype=wp.vec3, device=device)
         pw = wp.full(pts.shape[0], world, dtype=wp.int32, device=device)
         out = wp.zeros(pts.shape[0], dtype=wp.vec3, device=device)
-        self.neighbors.build(state.particle_q)
         model = self.model
+        self.neighbors.build(state.particle_q, model.particle_world)
         wp.launch(
             interpolate_fields, dim=pts.shape[0],
             inputs=[self.params, self.grid.id, state.particle_q, model.particle_mass, model.particle_flags,
