@@ -38,8 +38,10 @@ def neighbours_mean(scene) -> float:
     return float(np.mean(counts))
 
 
-def bench(method: str, particles: int, device: str, capture: bool, frames: int, warmup: int) -> dict:
-    scene = make_scene("cube", particles=particles, method=method, device=device, capture=capture)
+def bench(method: str, particles: int, device: str, capture: bool, frames: int, warmup: int,
+          variant: str = "hashgrid") -> dict:
+    scene = make_scene("cube", particles=particles, method=method, device=device, capture=capture,
+                       neighbor_search=variant)
     fluid = scene.fluid
     for _ in range(warmup):
         scene.stepper.step()
@@ -58,7 +60,7 @@ def bench(method: str, particles: int, device: str, capture: bool, frames: int, 
         "card": card_name(device),
         "scene": "cube",
         "method": method,
-        "variant": "hashgrid" + ("+graph" if capture else ""),
+        "variant": variant + ("+graph" if capture else ""),
         "particles": n,
         "neighbours_mean": neighbours_mean(scene),
         "frames": frames,
@@ -81,14 +83,17 @@ def main(argv=None) -> int:
     p.add_argument("--frames", type=int, default=60)
     p.add_argument("--warmup", type=int, default=5)
     p.add_argument("--methods", default="wcsph,pcisph")
+    p.add_argument("--variants", default="hashgrid", help="neighbour searches (SPHConfig.neighbor_search)")
+    p.add_argument("--captures", default="0,1", help="1: graph-captured, 0: not")
     p.add_argument("--out", default="docs")
     args = p.parse_args(argv)
     device = args.device or str(wp.get_device())
     rows = []
-    for method in args.methods.split(","):
-        for capture in (False, True):
+    for method, variant, capture in [(m, v, c == "1") for m in args.methods.split(",")
+                                     for v in args.variants.split(",") for c in args.captures.split(",")]:
+        if True:
             try:
-                r = bench(method, args.particles, device, capture, args.frames, args.warmup)
+                r = bench(method, args.particles, device, capture, args.frames, args.warmup, variant)
             except Exception as e:  # report and go on with the other variants
                 print(f"{method} capture={capture}: failed: {type(e).__name__}: {e}", flush=True)
                 continue
