@@ -44,3 +44,16 @@ def add_sphere_container(
         -1, xform=wp.transform(wp.vec3(*center), wp.quat_identity()), radius=float(radius),
         cfg=_particle_only_cfg(), label=label, custom_attributes={"sph:container": 1},
     )
+
+
+def add_box_obstacle(
+    builder: newton.ModelBuilder, center: Sequence[float], half_extents: Sequence[float], label: str = "obstacle"
+) -> int:
+    """A static box the fluid flows *around* (a solid obstacle); returns the shape index."""
+    hx, hy, hz = (float(v) for v in half_extents)
+    if min(hx, hy, hz) <= 0.0:
+        raise ValueError(f"half_extents must be positive; got {half_extents!r}")
+    cfg = newton.ModelBuilder.ShapeConfig()
+    cfg.has_particle_collision = True
+    return builder.add_shape_box(-1, xform=wp.transform(wp.vec3(*center), wp.quat_identity()), hx=hx, hy=hy, hz=hz,
+                                 cfg=cfg, label=label)

@@ -21,9 +21,10 @@ def _vec3(name: str, value: Sequence[float]) -> np.ndarray:
     return arr
 
 
-def particle_mass(spacing: float, density: float, kernel: str = "cubic") -> float:
-    """Mass that puts a cubic lattice of ``spacing`` exactly at ``density`` (support radius 2 x spacing)."""
-    sum_w, _ = lattice_sums(spacing, 2.0 * spacing, kernel)
+def particle_mass(spacing: float, density: float, kernel: str = "cubic", support_ratio: float = 2.0) -> float:
+    """Mass that puts a cubic lattice of ``spacing`` exactly at ``density`` (support radius ``support_ratio``
+    x spacing)."""
+    sum_w, _ = lattice_sums(spacing, support_ratio * spacing, kernel)
     return density / sum_w
 
 
@@ -37,11 +38,12 @@ def add_fluid_block(
     jitter: float = 0.0,
     seed: int | None = None,
     kernel: str = "cubic",
+    support_ratio: float = 2.0,
 ) -> range:
     """Fill the box ``[lower, upper]`` with fluid particles on a cubic lattice, in the builder's current world.
 
     Particles sit at the lattice cell centres, so a block touching a wall starts half a spacing from it.
-    Each gets ``sph:rest_density = density`` and ``sph:support_radius = 2 x spacing``, radius
+    Each gets ``sph:rest_density = density`` and ``sph:support_radius = support_ratio x spacing``, radius
     ``spacing / 2`` and the mass that puts the lattice at rest density.
 
     Args:
@@ -53,6 +55,8 @@ def add_fluid_block(
         jitter: Random offset of each particle, as a fraction of the spacing, in [0, 0.5).
         seed: Seed of the jitter.
         kernel: Smoothing kernel the mass is calibrated for (``"cubic"`` or ``"wendland_c2"``).
+        support_ratio: Kernel support radius over spacing, in [1.5, 6] (2: about 30 neighbours, the seed's;
+            4: about 268, SPHERIC Test 2's published benchmarks).
 
     Returns:
         The range of the new particles' indices.
@@ -65,6 +69,8 @@ def add_fluid_block(
         raise ValueError(f"density must be a positive number [kg/m^3]; got {density!r}")
     if not (0.0 <= jitter < 0.5):
         raise ValueError(f"jitter must be in [0, 0.5) (a fraction of the spacing); got {jitter!r}")
+    if not (isinstance(support_ratio, (int, float)) and 1.5 <= support_ratio <= 6.0):
+        raise ValueError(f"support_ratio must be in [1.5, 6] (support radius / spacing); got {support_ratio!r}")
     if np.any(hi - lo < spacing):
         raise ValueError(f"upper - lower must be at least one spacing on every axis; got lower={lo}, upper={hi}")
     counts = np.floor((hi - lo) / spacing + 1e-6).astype(int)
@@ -76,14 +82,14 @@ def add_fluid_block(
     SolverSPH.register_custom_attributes(builder)
     n = len(pos)
     start = builder.particle_count
-    mass = particle_mass(spacing, density, kernel)
+    mass = particle_mass(spacing, density, kernel, support_ratio)
     builder.add_particles(
         pos=[tuple(p) for p in pos],
         vel=[tuple(vel)] * n,
         mass=[mass] * n,
         radius=[0.5 * spacing] * n,
         flags=[int(newton.ParticleFlags.ACTIVE)] * n,
-        custom_attributes={"sph:rest_density": [float(density)] * n, "sph:support_radius": [2.0 * spacing] * n},
+        custom_attributes={"sph:rest_density": [float(density)] * n, "sph:support_radius": [support_ratio * spacing] * n},
     )
     return range(start, start + n)
 

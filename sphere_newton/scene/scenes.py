@@ -15,7 +15,7 @@ from ..bench.front import MEASURED_CASES, cheapest_configuration, particles_per_
 from ..coupling.stepper import SceneStepper
 from ..sph.config import SPHConfig
 from ..sph.solver import SolverSPH
-from .colliders import add_box_container, add_sphere_container
+from .colliders import add_box_container, add_box_obstacle, add_sphere_container
 from .fluid import add_fluid_block, spacing_for_count
 
 MARTIN_MOYCE_A = 0.05715  # column width a [m] (2.25 in), height 2a
@@ -182,6 +182,31 @@ def build_hydrostatic(particles, config, device, worlds, capture) -> Scene:
 
     return _build("hydrostatic", add, worlds, config, spacing, [box], 1.0 / 40.0, device, capture,
                   {"height": height, "width": width})
+
+
+SPHERIC2_TANK = (3.22, 1.0, 1.0)
+SPHERIC2_COLUMN = ((1.992, 0.0, 0.0), (3.22, 1.0, 0.55))
+SPHERIC2_OBSTACLE = ((0.664, 0.3, 0.0), (0.825, 0.703, 0.161))
+
+
+@register_scene("spheric2", "SPHERIC Test 2: 3D dam break onto a box obstacle (Kleefsman et al. 2005), support 4 x "
+                "spacing as in the published GPU benchmarks", 80_000)
+def build_spheric2(particles, config, device, worlds, capture) -> Scene:
+    (x0, y0, z0), (x1, y1, z1) = SPHERIC2_COLUMN
+    spacing = spacing_for_count((x1 - x0) * (y1 - y0) * (z1 - z0), particles)
+    lx, ly, lz = SPHERIC2_TANK
+    tank = Container("box", (0.5 * lx, 0.5 * ly, 0.5 * lz), (0.5 * lx, 0.5 * ly, 0.5 * lz))
+    (ox0, oy0, oz0), (ox1, oy1, oz1) = SPHERIC2_OBSTACLE
+    ocenter = (0.5 * (ox0 + ox1), 0.5 * (oy0 + oy1), 0.5 * (oz0 + oz1))
+    ohalf = (0.5 * (ox1 - ox0), 0.5 * (oy1 - oy0), 0.5 * (oz1 - oz0))
+
+    def add(b):
+        add_box_container(b, tank.center, tank.size)
+        add_box_obstacle(b, ocenter, ohalf)
+        add_fluid_block(b, SPHERIC2_COLUMN[0], SPHERIC2_COLUMN[1], spacing, kernel=config.kernel, support_ratio=4.0)
+
+    return _build("spheric2", add, worlds, config, spacing, [tank], 1.0 / 100.0, device, capture,
+                  {"obstacle": (ocenter, ohalf)})
 
 
 @register_scene("dambreak", "Martin & Moyce 1952 dam break: a column a x 2a collapses (quasi-2D slab)", 2000)

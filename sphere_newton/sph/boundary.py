@@ -250,8 +250,9 @@ def sample_colliders(
     return gamma, grad, d_min, n_min, support
 
 
-def build_colliders(model: newton.Model, kernel: str) -> Colliders:
-    """Collect the model's particle-colliding shapes into a :class:`Colliders` struct.
+def build_colliders(model: newton.Model, kernel: str, support_ratio: float = 2.0) -> Colliders:
+    """Collect the model's particle-colliding shapes into a :class:`Colliders` struct (the wall calibration
+    for a fluid of support radius ``support_ratio`` x spacing).
 
     Raises ``ValueError`` naming the shape for shape types the fluid cannot use as a boundary.
     """
@@ -288,21 +289,22 @@ def build_colliders(model: newton.Model, kernel: str) -> Colliders:
     c.source = pick(model.shape_source_ptr, wp.uint64)
     c.world = pick(model.shape_world, wp.int32)
     c.container = wp.array(container_all[idx] if len(idx) else np.zeros(1, np.int32), dtype=wp.int32, device=device)
-    table = _wall_table(kernel)
+    table = _wall_table(kernel, support_ratio)
     c.wall_table = wp.array(table[0].reshape(-1, 4).astype(np.float32), dtype=wp.vec4, device=device)
     c.wall_stretch = table[2]
-    c.wall_shift = 0.25 * (1.0 - table[2]) + table[1]
+    c.wall_shift = 0.5 / support_ratio * (1.0 - table[2]) + table[1]
     c.wall_offset = table[1]
     c.wall_moment = wp.array(table[3].astype(np.float32), dtype=wp.vec2, device=device)
     return c
 
 
-_WALL_TABLES: dict[str, tuple[np.ndarray, float, float, np.ndarray]] = {}
+_WALL_TABLES: dict[tuple[str, float], tuple[np.ndarray, float, float, np.ndarray]] = {}
 
 
-def _wall_table(kernel: str) -> tuple[np.ndarray, float, float, np.ndarray]:
-    if kernel not in _WALL_TABLES:
+def _wall_table(kernel: str, ratio: float = 2.0) -> tuple[np.ndarray, float, float, np.ndarray]:
+    key = (kernel, float(ratio))
+    if key not in _WALL_TABLES:
         table = wall_fraction_table(kernel)
-        offset = wall_offset(kernel, table)
-        _WALL_TABLES[kernel] = (table, offset, wall_stretch(kernel, table, offset), wall_moment_table(kernel))
-    return _WALL_TABLES[kernel]
+        offset = wall_offset(kernel, table, ratio)
+        _WALL_TABLES[key] = (table, offset, wall_stretch(kernel, table, offset, ratio), wall_moment_table(kernel))
+    return _WALL_TABLES[key]

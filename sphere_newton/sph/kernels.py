@@ -157,14 +157,15 @@ def wall_moment_table(kind: str, nodes: int = WALL_TABLE_NODES, cells: int = 200
     return out
 
 
-def wall_offset(kind: str, table: np.ndarray | None = None) -> float:
+def wall_offset(kind: str, table: np.ndarray | None = None, ratio: float = 2.0) -> float:
     """Shift (in units of h) added to wall distances so a lattice resting on a wall is at rest density.
 
-    The first particle layer sits half a spacing (q = 1/4 of h = 2 x spacing) from the wall; its discrete
-    fluid sum plus the wall integral must give exactly the bulk lattice sum.
+    The first particle layer sits half a spacing (q = 0.5 / ratio, a quarter of h for the usual support
+    h = 2 x spacing) from the wall; its discrete fluid sum plus the wall integral must give exactly the bulk
+    lattice sum. ``ratio`` is h / spacing.
     """
-    spacing, h = 1.0, 2.0
-    n = 4
+    spacing, h = 1.0, float(ratio)
+    n = int(math.ceil(h)) + 2
     g = np.arange(-n, n + 1) * spacing
     x, y, z = np.meshgrid(g, g, g, indexing="ij")
     r = np.sqrt(x * x + y * y + z * z)
@@ -173,28 +174,30 @@ def wall_offset(kind: str, table: np.ndarray | None = None) -> float:
     table = wall_fraction_table(kind) if table is None else table
     q = np.linspace(-1.0, 1.0, table.shape[0])
     frac = table[:, -1, -1, 0]  # C(q, 1, 1), increasing in q
-    # wall fraction 1 - C(0.25 + s) must equal 1 - half
+    # wall fraction 1 - C(q0 + s) must equal 1 - half, q0 = the first layer
     target = half
+    q0 = 0.5 * spacing / h
     lo, hi = -0.5, 0.5
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        if np.interp(0.25 + mid, q, frac) < target:
+        if np.interp(q0 + mid, q, frac) < target:
             lo = mid
         else:
             hi = mid
     return 0.5 * (lo + hi)
 
 
-def wall_stretch(kind: str, table: np.ndarray, offset: float) -> float:
+def wall_stretch(kind: str, table: np.ndarray, offset: float, ratio: float = 2.0) -> float:
     """Stretch beta of the wall distance about the first layer, so the wall holds that layer in place.
 
     The wall density is ``rho0 (1 - C(q*))`` with ``q* = q0 + offset + beta (d/h - q0)`` and q0 = 1/4 the
     first layer. The pressure force is its exact gradient (energy conserving), and holding the layer needs
     a wall gradient twice the one-sided fluid gradient (which the mirrored fluid would give), so
     ``beta = 2 grad_fluid / C'(q0 + offset)``: about 2.4 for the cubic spline, a stiffer, shorter wall.
+    ``ratio`` is h / spacing.
     """
-    spacing, h = 1.0, 2.0
-    n = 4
+    spacing, h = 1.0, float(ratio)
+    n = int(math.ceil(h)) + 2
     g = np.arange(-n, n + 1) * spacing
     x, y, z = np.meshgrid(g, g, g, indexing="ij")
     r = np.sqrt(x * x + y * y + z * z)

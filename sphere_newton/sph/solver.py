@@ -500,7 +500,12 @@ class SolverSPH(SolverBase, CouplingInterface):
             if h <= 0.0:
                 raise ValueError("SPHConfig.support_radius is None and the model's sph:support_radius is not set")
         self.support_radius = h
-        self.spacing = 0.5 * h
+        # the lattice spacing from the mass the builders calibrate (m ~ rho0 l^3), as a ratio h / l rounded to
+        # a quarter: 2 for the usual support, 4 for SPHERIC's published neighbour count
+        mass = model.particle_mass.numpy()[fluid]
+        spacing_est = float(np.cbrt(np.median(mass / rest[fluid])))
+        self.support_ratio = min(max(round(4.0 * h / spacing_est) / 4.0, 1.5), 6.0)
+        self.spacing = h / self.support_ratio
         kernel_id = KERNEL_IDS[config.kernel]
         _, grad2 = lattice_sums(self.spacing, h, config.kernel)
 
@@ -509,7 +514,7 @@ class SolverSPH(SolverBase, CouplingInterface):
         gmag = float(np.linalg.norm(gravity))
         self.gravity_magnitude = gmag
         x = model.particle_q.numpy()[fluid]
-        self.colliders: Colliders = build_colliders(model, config.kernel)
+        self.colliders: Colliders = build_colliders(model, config.kernel, self.support_ratio)
         lower, upper = config.domain_lower, config.domain_upper
         if lower is None:
             lower, upper = self._container_domain(model, h)
