@@ -121,12 +121,17 @@ def build_parser() -> argparse.ArgumentParser:
     val.add_argument("--json", action="store_true", help="Print the result as one JSON object on the last line.")
 
     bench = sub.add_parser("bench", parents=[common], help="Benchmarks: the stability study, speed vs accuracy.")
-    bench.add_argument("study", choices=("stability", "accuracy"), help="Which benchmark.")
+    bench.add_argument("study", choices=("stability", "accuracy", "performance"), help="Which benchmark.")
     bench.add_argument("--device", default=None, help="Warp device (default: Warp's default).")
     bench.add_argument("--cases", nargs="+", choices=("dambreak", "hydrostatic"), default=["dambreak", "hydrostatic"])
     bench.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
     bench.add_argument("--particles", type=_positive_int, nargs="+", default=None,
                        help="stability: one count per case; accuracy: the resolutions of every case.")
+    bench.add_argument("--scenes", nargs="+", default=["cube"], help="performance: scenes (default: cube).")
+    bench.add_argument("--variants", nargs="+", default=["hashgrid", "sorted"],
+                       help="performance: neighbour searches (SPHConfig.neighbor_search).")
+    bench.add_argument("--profile", action="store_true", help="performance: also time each kernel (CUDA).")
+    bench.add_argument("--frames", type=_positive_int, default=30, help="performance: timed frames per run.")
     bench.add_argument("--out", default="docs", help="Folder for the CSV, JSON and PNG (default: docs).")
     bench.add_argument("--json", action="store_true", help="Print the records as one JSON list on the last line.")
     return parser
@@ -338,6 +343,26 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from .bench import report
 
     out = Path(args.out)
+    if args.study == "performance":
+        from .bench.performance import run_performance
+
+        def show(r):
+            if "failure" in r:
+                print(f"  {r['scene']} {r['method']} {r['variant']} {r['particles']}: FAILED {r['failure']}")
+                return
+            print(f"  {r['card']} {r['scene']} {r['method']} {r['variant']} {r['particles']}: "
+                  f"{r['steps_per_second']:.1f} steps/s, {r['particle_steps_per_second'] / 1e9:.3f} G particle-steps/s,"
+                  f" {r['neighbours_mean']:.0f} neighbours, {r['bytes_per_particle']:.0f} B/particle", flush=True)
+
+        cmd = "sphere-newton bench performance " + " ".join(sys.argv[3:] if len(sys.argv) > 3 else [])
+        records = run_performance(args.scenes, args.methods, args.variants, args.particles or [125_000], args.device,
+                                  args.frames, args.profile, cmd.strip(), show)
+        path = out / "performance.json"
+        previous = json.loads(path.read_text()) if path.exists() else []
+        report.write_json(path, previous + records)
+        if args.json:
+            print(json.dumps(records, default=_json_default))
+        return 0
     if args.study == "stability":
         from .bench.stability import stability_study, summarize
 

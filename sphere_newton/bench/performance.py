@@ -131,3 +131,30 @@ def roofline(card: str, particles: int, method: str) -> dict:
     floor = bytes_per_step / peak if peak else None
     return {"bytes_per_substep": bytes_per_step, "peak_bandwidth": peak, "floor_seconds_per_substep": floor,
             "floor_steps_per_second": 1.0 / floor if floor else None}
+
+
+def run_performance(scenes=("cube",), methods=("wcsph",), variants=("hashgrid", "sorted"), particles=(125_000,),
+                    device: str | None = None, frames: int = 30, profile: bool = False, command: str = "",
+                    progress=None) -> list[dict]:
+    """Every scene x method x variant x particle count, graph-captured; one record each (see the module doc)."""
+    records = []
+    for scene_name in scenes:
+        for n in particles:
+            for method in methods:
+                for variant in variants:
+                    try:
+                        r = bench_scene(scene_name, method, n, device, variant, True, frames)
+                    except Exception as e:  # noqa: BLE001 - a failing configuration is reported, the rest go on
+                        r = {"card": card_name(device), "scene": scene_name, "method": method, "variant": variant,
+                             "particles": n, "failure": f"{type(e).__name__}: {e}"}
+                    scene = r.pop("_scene", None)
+                    r["command"] = command
+                    if scene is not None:
+                        r["roofline"] = roofline(r["card"], r["particles"], method)
+                        if profile:
+                            r["kernels"] = kernel_profile(scene)
+                    records.append(r)
+                    if progress:
+                        progress(r)
+                    del scene
+    return records
