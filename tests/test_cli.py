@@ -53,3 +53,19 @@ def test_validate_json_last_line(capsys):
     assert result["case"] == "hydrostatic" and result["method"] == "wcsph"
     for key in ("density_error_mean", "density_error_max", "pressure_error_l2", "passed"):
         assert key in result
+
+
+def test_accuracy_excludes_method(capsys):
+    assert main(["validate", "dambreak", "--accuracy", "0.1", "--method", "wcsph", "--device", "cpu"]) == 2
+    assert "either --accuracy" in capsys.readouterr().err
+    assert main(["run", "dambreak", "--accuracy", "0.1", "--particles", "100", "--frames", "1"]) == 2
+
+
+def test_run_dfsph_recording_logs_solver_iterations(tmp_path, capsys):
+    out = tmp_path / "dam.rrd"
+    assert main(["run", "dambreak", "--method", "dfsph", "--particles", "300", "--frames", "2", "--device", "cpu",
+                 "--viewer", "rerun", "--out", str(out)]) == 0
+    summary = rrc.RrdReader(out).store().summary()
+    for metric in ("iterations", "pressure_solver_error", "divergence_iterations", "divergence_error"):
+        assert f"/metrics/{metric} " in summary
+    assert "dfsph" in capsys.readouterr().out

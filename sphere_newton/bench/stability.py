@@ -24,7 +24,7 @@ from ..validation import CASES
 
 DT_FACTOR = math.sqrt(2.0)
 DENSITY_ERROR_BOUND = 0.03
-DT_START = {"dambreak": 5.0e-5, "hydrostatic": 1.0e-4}
+DT_START = {"dambreak": 1.0e-4, "hydrostatic": 1.0e-4}
 MAX_RUNS = 16
 PARTICLES = {"dambreak": 2048, "hydrostatic": 1024}
 CASE_OPTIONS = {"hydrostatic": {"settle_time": 1.0, "average_time": 0.25}}

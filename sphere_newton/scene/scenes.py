@@ -88,9 +88,8 @@ def make_scene(
     cheapest configuration on the measured speed-accuracy front that meets it (:mod:`sphere_newton.bench.front`;
     ``scene.info["choice"]`` says what was chosen and what it was measured to give).
 
-    ``fixed_dt`` [s] turns the adaptive step off: each frame is split into ``round(frame_dt / fixed_dt)``
-    equal steps, so the step actually used, ``scene.info["dt"]``, is within a few percent of it (a ``fixed_dt``
-    longer than the scene's frame makes the frame that long)."""
+    ``fixed_dt`` [s] turns the adaptive step off: each frame becomes ``max(1, round(frame_dt / fixed_dt))``
+    steps of exactly ``fixed_dt`` (the frame is stretched or shrunk a little to fit; ``scene.frame_dt``)."""
     if name not in SCENES:
         raise ValueError(f"unknown scene {name!r}; available: {', '.join(sorted(SCENES))}")
     if not isinstance(worlds, int) or worlds < 1:
@@ -110,9 +109,9 @@ def make_scene(
         particles=particles or spec.default_particles, config=config, device=device, worlds=worlds, capture=capture
     )
     if fixed_dt is not None:
-        scene.stepper.frame_dt = max(scene.stepper.frame_dt, float(fixed_dt))
         scene.stepper.substeps = max(1, round(scene.stepper.frame_dt / fixed_dt))
-        scene.info["dt"] = scene.stepper.frame_dt / scene.stepper.substeps
+        scene.stepper.frame_dt = scene.stepper.substeps * float(fixed_dt)
+        scene.info["dt"] = float(fixed_dt)
     if accuracy is not None:
         scene.info["choice"] = choice
     return scene
