@@ -89,7 +89,8 @@ def add_fluid_block(
         mass=[mass] * n,
         radius=[0.5 * spacing] * n,
         flags=[int(newton.ParticleFlags.ACTIVE)] * n,
-        custom_attributes={"sph:rest_density": [float(density)] * n, "sph:support_radius": [support_ratio * spacing] * n},
+        custom_attributes={"sph:rest_density": [float(density)] * n,
+                           "sph:support_radius": [support_ratio * spacing] * n},
     )
     return range(start, start + n)
 

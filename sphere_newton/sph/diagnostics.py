@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import warp as wp
 
 # int32 status slots
@@ -85,10 +86,8 @@ def fold_max(stats: wp.array[wp.float32], slot: int) -> float:
     return best
 
 
-def fold_host(stats) -> "np.ndarray":
+def fold_host(stats) -> np.ndarray:
     """Host copy of ``stats`` with the stripes folded (the reduced slots summed or maximised)."""
-    import numpy as np
-
     a = np.asarray(stats).reshape(int(STRIPES), STATS_SIZE)
     out = a[0].copy()
     for name in REDUCED_SUM_SLOTS:

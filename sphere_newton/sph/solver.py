@@ -828,7 +828,7 @@ class SolverSPH(SolverBase, CouplingInterface):
             ("speed", S_SPEED, f"speed above the limit {self.params.max_speed:.3g} m/s"),
             ("dt", S_DT, f"CFL time step below dt_min = {cfg.dt_min:g} s"),
             ("density_error", S_DENSITY_MEAN, f"mean density error above max_density_error = {cfg.max_density_error}"),
-            ("escaped", S_ESCAPED, f"more than max_particles_lost = {cfg.max_particles_lost} particles left the domain"),
+            ("escaped", S_ESCAPED, f"more than max_particles_lost = {cfg.max_particles_lost} particles left"),
         )
         fired = [(kind, text) for kind, slot, text in checks if status[slot]]
         if fired:

@@ -6,8 +6,9 @@ from __future__ import annotations
 
 class StepTimer:
     """Steps a scene frame by frame and keeps what the speed-accuracy chart needs: the wall-clock time of the
-    steps (the first frame, which loads the kernels, is left out), the substeps taken, the pressure iterations (of the frame's last solver step, times the frame's solver steps),
-    and the largest density error any substep saw."""
+    steps (the first frame, which loads the kernels, is left out), the substeps taken, the pressure iterations
+    (of the frame's last solver step, times the frame's solver steps) and the largest density error any
+    substep saw."""
 
     def __init__(self, scene):
         self.scene = scene
