@@ -15,9 +15,11 @@ COLLIDER_SIZE = 0.2  # sphere radius / box half extent [m]
 
 
 def build_drape(collider: str = "sphere", cells: int = 12, size: float = 0.72, height: float = 0.6,
-                areal_density: float = 0.15, worlds: int = 1, device=None) -> newton.Model:
+                areal_density: float = 0.15, worlds: int = 1, device=None, color: bool = False,
+                **cloth_kwargs) -> newton.Model:
     """A ``size`` x ``size`` cloth grid of ``cells`` x ``cells`` quads at ``height`` above a ``collider``
-    ("sphere" or "box") standing on the ground plane; ``worlds`` copies in separate Newton worlds."""
+    ("sphere" or "box") standing on the ground plane; ``worlds`` copies in separate Newton worlds.
+    ``cloth_kwargs`` go to ``add_cloth_grid``; ``color`` colours the builder (for Newton's SolverVBD)."""
     if collider not in ("sphere", "box"):
         raise ValueError(f"collider must be 'sphere' or 'box'; got {collider!r}")
     world = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, -9.81))
@@ -30,13 +32,16 @@ def build_drape(collider: str = "sphere", cells: int = 12, size: float = 0.72, h
     cell = size / cells
     mass = areal_density * size * size / (cells + 1) ** 2
     world.add_cloth_grid(pos=wp.vec3(-size / 2, -size / 2, height), rot=wp.quat_identity(), vel=wp.vec3(0.0),
-                         dim_x=cells, dim_y=cells, cell_x=cell, cell_y=cell, mass=mass, particle_radius=0.005)
+                         dim_x=cells, dim_y=cells, cell_x=cell, cell_y=cell, mass=mass,
+                         **{"particle_radius": 0.005, **cloth_kwargs})
     builder = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, -9.81))
     builder.add_ground_plane()
     if worlds == 1:
         builder.add_builder(world)
     else:
         builder.replicate(world, worlds, spacing=(0.0, 0.0, 0.0))
+    if color:
+        builder.color(include_bending=True)
     return builder.finalize(device=device)
 
 
