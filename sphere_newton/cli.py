@@ -111,7 +111,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
 
     val = sub.add_parser("validate", parents=[common], help="Run a validation case and report its metrics.")
-    val.add_argument("case", metavar="CASE", help="Validation case, e.g. hydrostatic or dambreak.")
+    val.add_argument("case", metavar="CASE",
+                     help="Validation case: hydrostatic, dambreak (fluid); chain, catenary, drape_sphere, drape_box "
+                          "(cloth).")
     val.add_argument("--method", choices=METHODS, default=None, help="Pressure solver (default: wcsph).")
     val.add_argument("--device", default=None, help="Warp device (default: Warp's default).")
     val.add_argument("--particles", type=_positive_int, default=None, help="Resolution (default: the case's).")
@@ -281,10 +283,17 @@ def _format_value(value) -> str:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from .validation import CASES
+    from .validation import CASES, CLOTH_CASES
 
+    if args.case in CLOTH_CASES:
+        if any(v is not None for v in (args.method, args.particles, args.accuracy, args.dt)):
+            return _error(f"validate {args.case}: a cloth case takes only --device and --json")
+        start = time.perf_counter()
+        result = CLOTH_CASES[args.case](device=args.device)
+        return _report_validation(args, result, time.perf_counter() - start)
     if args.case not in CASES:
-        return _error(f"unknown validation case {args.case!r}; available: {', '.join(sorted(CASES))}")
+        names = sorted([*CASES, *CLOTH_CASES])
+        return _error(f"unknown validation case {args.case!r}; available: {', '.join(names)}")
     if args.accuracy is not None:
         if args.method is not None or args.particles is not None:
             return _error("give either --accuracy or --method/--particles, not both")
@@ -323,10 +332,13 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         return EXIT_ERROR
     finally:
         bar.close()
-    wall = time.perf_counter() - start
+    return _report_validation(args, result, time.perf_counter() - start)
 
+
+def _report_validation(args: argparse.Namespace, result: dict, wall: float) -> int:
     passed = bool(result.get("passed", False))
-    print(f"validate {args.case} ({args.method}): {'PASSED' if passed else 'FAILED'} in {wall:.1f} s")
+    what = f"{args.case} ({args.method})" if args.method else args.case
+    print(f"validate {what}: {'PASSED' if passed else 'FAILED'} in {wall:.1f} s")
     shown = {k: v for k, v in result.items() if k not in ("case", "method", "passed")}
     width = max((len(k) for k in shown), default=0)
     for key, value in shown.items():

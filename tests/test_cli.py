@@ -69,3 +69,10 @@ def test_run_dfsph_recording_logs_solver_iterations(tmp_path, capsys):
     for metric in ("iterations", "pressure_solver_error", "divergence_iterations", "divergence_error"):
         assert f"/metrics/{metric} " in summary
     assert "dfsph" in capsys.readouterr().out
+
+
+def test_validate_cloth_case_json(capsys):
+    assert main(["validate", "chain", "--device", "cpu", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["case"] == "chain" and result["stretch_error_rel"] <= 0.01 and result["passed"]
+    assert main(["validate", "chain", "--method", "wcsph"]) == 2
