@@ -101,7 +101,8 @@ class SPHConfig:
     iteration_target: int = 10
     """PCISPH/DFSPH adaptive step: a substep whose pressure solve took more iterations than this shrinks the
     next one (by sqrt(target / iterations), at most to half); under half of it the cap grows 10% per substep.
-    0 turns the iteration control off (CFL only)."""
+    The cap starts at the WCSPH step, so a fluid starting from rest ramps up. 0: no shrinking (the cap only
+    ramps up to dt_max)."""
 
     max_density_ratio: float = 1.3
     """Divergence: any fluid density above this multiple of the rest density."""

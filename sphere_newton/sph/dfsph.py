@@ -214,15 +214,15 @@ def dfsph_check(params: FluidParams, mode: int, status: wp.array[wp.int32], stat
 @wp.func
 def adapt_dt_to_iterations(params: FluidParams, iterations: int, stats: wp.array[wp.float32]):
     """Iteration-count step control (PCISPH and DFSPH): over ``iteration_target`` iterations the next substep
-    shrinks (by ``sqrt(target / iterations)``, at most to half), under half the target it may grow by 10%."""
+    shrinks (by ``sqrt(target / iterations)``, at most to half); under half the target, or always when the
+    target is 0, the cap grows by 10% per substep up to ``dt_max``. The cap starts at the WCSPH step
+    (``SolverSPH``), so a fluid starting from rest builds its pressure over many small steps first."""
     target = params.iteration_target
-    if target <= 0:
-        return
     dt = stats[F_DT]
     cap = stats[F_DT_ITER]
-    if iterations > target:
+    if target > 0 and iterations > target:
         cap = dt * wp.max(0.5, wp.sqrt(float(target) / float(iterations)))
-    elif 2 * iterations < target:
+    elif target <= 0 or 2 * iterations < target:
         cap = wp.min(wp.max(cap, dt) * 1.1, params.dt_max)
     stats[F_DT_ITER] = cap
 

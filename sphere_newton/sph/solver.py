@@ -137,8 +137,7 @@ def choose_dt(
     else:
         if vmax > 0.0:
             dt = wp.min(dt, params.cfl * ell / vmax)
-        if params.iteration_target > 0:
-            dt = wp.min(dt, stats[F_DT_ITER])
+        dt = wp.min(dt, stats[F_DT_ITER])
     if amax > 0.0:
         dt = wp.min(dt, 0.25 * wp.sqrt(ell / amax))
     stats[F_DT_CFL] = dt
@@ -588,7 +587,8 @@ class SolverSPH(SolverBase, CouplingInterface):
         status[S_BAD_SUBSTEP] = NO_SUBSTEP
         self.status = wp.array(status, dtype=wp.int32, device=device)
         stats = np.zeros(STATS_SIZE * STRIPES, np.float32)
-        stats[F_DT_ITER] = config.dt_max
+        # the iteration-count cap starts at the WCSPH step (dfsph.adapt_dt_to_iterations)
+        stats[F_DT_ITER] = min(config.dt_max, config.cfl * self.spacing / c0)
         self.stats = wp.array(stats, dtype=wp.float32, device=device)
         self.status_cond = self.status[S_COND : S_COND + 1]
         self.status_pc_cond = self.status[S_PC_COND : S_PC_COND + 1]
