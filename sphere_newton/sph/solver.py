@@ -600,7 +600,6 @@ class SolverSPH(SolverBase, CouplingInterface):
             self.v_new = wp.zeros(m, dtype=wp.vec3, device=device)  # DFSPH's predicted velocities v*
         self._no_kappa = wp.zeros(1, dtype=float, device=device)
         self.reorder = CellReorder(model, m if dfsph else 1) if config.neighbor_search == "sorted" else None
-        self.view: ParticleView | None = None
         self._steps = 0
         self.fixed_substeps: int | None = None
         """If set, ``step`` runs exactly this many equal substeps, unrolled, instead of the device loop.
@@ -656,7 +655,6 @@ class SolverSPH(SolverBase, CouplingInterface):
         if self.reorder is not None:
             self.neighbors.build(view.x, view.world)
             view = self.reorder.gather(self.grid, view, model.particle_count)
-        self.view = view
         if self.fixed_substeps:
             for k in range(self.fixed_substeps):
                 self._substep(view, body_q, float(dt), self.fixed_substeps - k)
