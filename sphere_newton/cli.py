@@ -375,10 +375,14 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.particles:
         resolutions = {case: tuple(args.particles) for case in args.cases}
 
+    done = []
+
     def progress(r):
         got = f"error {r['error']:.4g}, {r['seconds_per_sim_second']:.4g} s/sim-s" if r["error"] is not None else (
             f"FAILED: {r['failure']}")
         print(f"  {r['case']:<11} {r['method']:<6} {r['particles']:>7} particles on {r['card']}: {got}", flush=True)
+        done.append(r)
+        report.write_json(out / "accuracy_partial.json", done)  # what a cut-off run leaves
 
     records = accuracy_sweep(args.device, args.cases, args.methods, resolutions, progress)
     # keep the points other machines measured (the chart holds CPU and GPU runs side by side)
