@@ -47,6 +47,7 @@ def gather_particles(
     flags: wp.array[wp.int32],
     world: wp.array[wp.int32],
     rest_density: wp.array[float],
+    pressure: wp.array[float],
     kappa_density: wp.array[float],
     kappa_divergence: wp.array[float],
     x_out: wp.array[wp.vec3],
@@ -55,11 +56,13 @@ def gather_particles(
     flags_out: wp.array[wp.int32],
     world_out: wp.array[wp.int32],
     rest_density_out: wp.array[float],
+    pressure_out: wp.array[float],
     kappa_density_out: wp.array[float],
     kappa_divergence_out: wp.array[float],
 ):
     t = wp.tid()
     i = perm[t]
+    pressure_out[t] = pressure[i]  # DFSPH's wall term reads the last substep's pressure
     x_out[t] = x[i]
     v_out[t] = v[i]
     mass_out[t] = mass[i]
@@ -126,8 +129,8 @@ class CellReorder:
         wp.launch(cell_order, dim=count, inputs=[grid.id, self.perm], device=self.perm.device)
         wp.launch(gather_particles, dim=count,
                   inputs=[self.perm, has_kappa, src.x, src.v, src.mass, src.flags, src.world, src.rest_density,
-                          src.kappa_density, src.kappa_divergence, w.x, w.v, w.mass, w.flags, w.world,
-                          w.rest_density, w.kappa_density, w.kappa_divergence], device=self.perm.device)
+                          src.pressure, src.kappa_density, src.kappa_divergence, w.x, w.v, w.mass, w.flags, w.world,
+                          w.rest_density, w.pressure, w.kappa_density, w.kappa_divergence], device=self.perm.device)
         return w
 
     def scatter(self, dst: ParticleView, count: int) -> None:
