@@ -318,8 +318,8 @@ class SolverClothXPBD(SolverBase, CouplingInterface):
             edges = model.edge_indices.numpy()
             edge_len = model.edge_rest_length.numpy()
             edge_angle = model.edge_rest_angle.numpy()
-            for e, (i, j, k, l) in enumerate(edges):
-                add_distance(int(k), int(l), float(edge_len[e]))
+            for e, (_, _, k, m) in enumerate(edges):
+                add_distance(int(k), int(m), float(edge_len[e]))  # an edge's own vertices are its last two
         if cfg.use_springs and model.spring_count:
             springs = model.spring_indices.numpy().reshape(-1, 2)
             spring_len = model.spring_rest_length.numpy()
@@ -343,10 +343,10 @@ class SolverClothXPBD(SolverBase, CouplingInterface):
                     rests.append(tuple(float(v) for v in poses[t]))
                     alphas.append(cfg.shear_compliance / float(areas[t]))
         if cfg.use_bending and model.edge_count:
-            for e, (i, j, k, l) in enumerate(edges):
+            for e, (i, j, k, m) in enumerate(edges):
                 if i < 0 or j < 0:
                     continue
-                rows.append((i, j, k, l))
+                rows.append((i, j, k, m))
                 kinds.append(3)
                 rests.append((float(edge_angle[e]), 0.0, 0.0, 0.0))
                 alphas.append(cfg.bending_compliance)
