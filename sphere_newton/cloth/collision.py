@@ -16,16 +16,9 @@ import numpy as np
 import warp as wp
 
 import newton
-from newton.geometry import sdf_box, sdf_capsule, sdf_mesh, sdf_sphere
 
-GEO_PLANE = wp.constant(int(newton.GeoType.PLANE))
-GEO_SPHERE = wp.constant(int(newton.GeoType.SPHERE))
-GEO_CAPSULE = wp.constant(int(newton.GeoType.CAPSULE))
-GEO_BOX = wp.constant(int(newton.GeoType.BOX))
-GEO_MESH = wp.constant(int(newton.GeoType.MESH))
-SUPPORTED_SHAPES = (newton.GeoType.PLANE, newton.GeoType.SPHERE, newton.GeoType.CAPSULE, newton.GeoType.BOX,
-                    newton.GeoType.MESH)
-FAR = wp.constant(1.0e10)
+from ..sph.boundary import FAR, GEO_BOX, GEO_CAPSULE, GEO_PLANE, GEO_SPHERE, SUPPORTED_SHAPES, local_sdf
+
 FD_STEP = wp.constant(1.0e-4)
 
 
@@ -40,23 +33,6 @@ class ClothColliders:
     scale: wp.array[wp.vec3]
     source: wp.array[wp.uint64]
     world: wp.array[wp.int32]
-
-
-@wp.func
-def local_sdf(geo_type: int, scale: wp.vec3, source: wp.uint64, p: wp.vec3) -> float:
-    """Signed distance of a shape in its own frame (negative inside)."""
-    if geo_type == GEO_PLANE:
-        return p[2]
-    if geo_type == GEO_SPHERE:
-        return sdf_sphere(p, scale[0])
-    if geo_type == GEO_CAPSULE:
-        return sdf_capsule(p, scale[0], scale[1], 2)
-    if geo_type == GEO_BOX:
-        return sdf_box(p, scale[0], scale[1], scale[2])
-    if geo_type == GEO_MESH:
-        s = wp.min(wp.min(scale[0], scale[1]), scale[2])
-        return sdf_mesh(source, wp.cw_div(p, scale), 1.0e3) * s
-    return FAR
 
 
 @wp.func
