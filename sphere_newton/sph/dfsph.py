@@ -46,7 +46,7 @@ from .diagnostics import (
     stripe_max,
 )
 from .kernels import kernel_grad
-from .params import FluidParams, is_fluid, wall_support_accel
+from .params import FluidParams, is_fluid
 
 DENSITY_SOLVE = wp.constant(0)
 DIVERGENCE_SOLVE = wp.constant(1)
@@ -272,42 +272,12 @@ class DFSPHSolver:
         """Correct the predicted velocities ``v_pred`` so the predicted density is at rest (in place)."""
         self._solve(DENSITY_SOLVE, view.kappa_density, v_pred, view)
 
-    def add_wall_support(self, view) -> None:
-        """Add the hydrostatic wall-pressure acceleration (of the last substep's pressure) to the solver's
-        non-pressure acceleration."""
-        s = self.solver
-        model = s.model
-        wp.launch(dfsph_wall_support, dim=model.particle_count,
-                  inputs=[s.params, view.flags, view.world, view.rest_density, view.density, view.pressure,
-                          s.wall_support, model.gravity, s.accel], device=model.device)
-
     def pressure(self, view) -> None:
         """The pressure of the density solve, ``p_i = k_i rho_i^2`` [Pa], into ``view.pressure``."""
         s = self.solver
         wp.launch(dfsph_pressure, dim=s.model.particle_count,
                   inputs=[view.flags, view.rest_density, view.kappa_density, view.density, view.pressure],
                   device=s.model.device)
-
-
-@wp.kernel
-def dfsph_wall_support(
-    params: FluidParams,
-    flags: wp.array[wp.int32],
-    world: wp.array[wp.int32],
-    rest_density: wp.array[float],
-    density: wp.array[float],
-    pressure: wp.array[float],
-    wall_support: wp.array[wp.vec3],
-    gravity: wp.array[wp.vec3],
-    accel: wp.array[wp.vec3],
-):
-    """The hydrostatic wall-pressure term of boundary.py, from the pressure of the previous substep (the same
-    term WCSPH and PCISPH carry)."""
-    i = wp.tid()
-    if is_fluid(flags, rest_density, i):
-        g = gravity[wp.max(world[i], 0)]
-        accel[i] = accel[i] + wall_support_accel(pressure[i], density[i], rest_density[i], wall_support[i], g,
-                                                 params.h)
 
 
 @wp.kernel

@@ -73,6 +73,7 @@ from .params import (
     METHOD_WCSPH,
     FluidParams,
     is_fluid,
+    wall_support_accel,
 )
 from .pcisph import PCISPHPressure
 from .reorder import CellReorder, ParticleView
@@ -265,11 +266,14 @@ def nonpressure_forces(
     world: wp.array[wp.int32],
     rest_density: wp.array[float],
     density: wp.array[float],
+    pressure: wp.array[float],
+    wall_support: wp.array[wp.vec3],
     gravity: wp.array[wp.vec3],
     stats: wp.array[wp.float32],
     accel: wp.array[wp.vec3],
 ):
-    """Gravity and artificial viscosity (the PCISPH non-pressure acceleration)."""
+    """Gravity and artificial viscosity (the PCISPH and DFSPH non-pressure acceleration); for DFSPH also the
+    wall's hydrostatic term of the last substep's pressure (WCSPH and PCISPH add it to their pressure force)."""
     tid = wp.tid()
     i = wp.hash_grid_point_id(grid, tid)
     if not is_fluid(flags, rest_density, i):
@@ -290,8 +294,11 @@ def nonpressure_forces(
             if wp.dot(xij, xij) >= params.h * params.h:
                 continue
             a += artificial_viscosity_pair(params, xij, vi - v[j], rho_i, density[j], mass[j])
-    accel[i] = a
     stripe_max(stats, F_AMAX, tid, wp.length(a))
+    if params.method == METHOD_DFSPH and params.boundary == BOUNDARY_PRESSURE:
+        a += wall_support_accel(pressure[i], density[i], rest_density[i], wall_support[i], gravity[wp.max(w, 0)],
+                                params.h)
+    accel[i] = a
 
 
 @wp.func
@@ -706,7 +713,8 @@ class SolverSPH(SolverBase, CouplingInterface):
         else:
             wp.launch(
                 nonpressure_forces, dim=n,
-                inputs=[p, grid, x, v, mass, flags, world, rest_density, density, model.gravity, self.stats,
+                inputs=[p, grid, x, v, mass, flags, world, rest_density, density, pressure, self.wall_support,
+                    model.gravity, self.stats,
                         self.accel],
                 device=device,
             )
@@ -734,19 +742,18 @@ class SolverSPH(SolverBase, CouplingInterface):
         device = model.device
         n = model.particle_count
         x, v = view.x, view.v
-        density = view.density
+        density, pressure = view.density, view.pressure
         p = self.params
         flags, world, mass, rest_density = view.flags, view.world, view.mass, view.rest_density
         grid = self.grid.id
         self.dfsph.correct_divergence(view)
         wp.launch(
             nonpressure_forces, dim=n,
-            inputs=[p, grid, x, v, mass, flags, world, rest_density, density, model.gravity, self.stats,
+            inputs=[p, grid, x, v, mass, flags, world, rest_density, density, pressure, self.wall_support,
+                    model.gravity, self.stats,
                     self.accel],
             device=device,
         )
-        if self.config.boundary == "pressure":
-            self.dfsph.add_wall_support(view)
         wp.launch(advance_velocity, dim=n,
                   inputs=[flags, rest_density, self.stats, self.accel, self.accel_p, v, self.v_new], device=device)
         self.dfsph.correct_density(view, self.v_new)
