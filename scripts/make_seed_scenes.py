@@ -178,7 +178,7 @@ def float_scene():
     st = new_stage("float.usda", "Float (seed): boxes of 250, 500 and 2000 kg/m^3 (UsdPhysics rigid bodies, stepped "
                    "by Newton's SolverMuJoCo, two-way coupled with the fluid) dropped into a tank of water 0.15 m "
                    f"deep. Authored spacing {spacing:.5f} m: 20,000 particles; --particles N rescales. WCSPH (two-way "
-                   "rigid coupling is WCSPH-only). Schema: docs/usd.md. "
+                   "rigid coupling takes WCSPH or DFSPH). Schema: docs/usd.md. "
                    "Run: sphere-newton run assets/float.usda --particles 2000 --frames 60", time_steps=600)
     box(st, "/World/Tank", (cx, cy, cz), (hx, hy, hz), container=True, opacity=0.15, color=(0.6, 0.7, 0.8))
     floor = UsdGeom.Plane.Define(st, "/World/RigidFloor")  # the bodies land on it; the fluid has the tank's floor

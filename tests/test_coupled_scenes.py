@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 import warp as wp
 
 import newton
@@ -90,8 +91,9 @@ def test_cloth_barrier_short_jet():
     assert result["sag_max"] > 0.01  # the jet deflects the cloth
 
 
-def test_buoyancy_short_light_box_floats_at_archimedes_draft():
-    r = run_box(500.0, spacing=0.02, duration=1.5, average=0.3, device=DEVICE)
+@pytest.mark.parametrize("method", ["wcsph", "dfsph"])
+def test_buoyancy_short_light_box_floats_at_archimedes_draft(method):
+    r = run_box(500.0, spacing=0.02, duration=1.5, average=0.3, device=DEVICE, method=method)
     draft = r["level"] - r["bottom"]
     exact = BOX_HEIGHT * 0.5
     assert r["particles_lost"] == 0

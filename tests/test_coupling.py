@@ -46,10 +46,12 @@ def _free_flying_model():
     return model, body, fluid_ids, cloth_ids
 
 
-def test_momentum_exchange_is_equal_and_opposite():
-    """Fluid + cloth + body momentum is conserved (no external force) to 1% of what was exchanged."""
+@pytest.mark.parametrize("method", ["wcsph", "dfsph"])
+def test_momentum_exchange_is_equal_and_opposite(method):
+    """Fluid + cloth + body momentum is conserved (no external force) to 1% of what was exchanged: the body
+    gets the reaction of WCSPH's explicit wall force, or of DFSPH's two velocity solves."""
     model, body, fluid_ids, cloth_ids = _free_flying_model()
-    fluid = SolverSPH(model, SPHConfig(speed_of_sound=20.0, viscosity_alpha=0.05))
+    fluid = SolverSPH(model, SPHConfig(method=method, speed_of_sound=20.0, viscosity_alpha=0.05))
     cloth = SolverClothXPBD(model, ClothConfig(damping=0.0, substeps=1, iterations=4))
     rigid = make_rigid_solver(model)
     stepper = SceneStepper(model, fluid=fluid, frame_dt=1.0 / 60.0, cloth=cloth, rigid=rigid)
@@ -160,7 +162,7 @@ def test_bad_values_raise_naming_the_field():
     with pytest.raises(ValueError, match="iterations"):
         FluidClothCoupling(fluid, cloth, iterations=0)
     with pytest.raises(ValueError, match="SPHConfig.method"):
-        FluidRigidCoupling(SolverSPH(model, SPHConfig(speed_of_sound=20.0, method="dfsph")))
+        FluidRigidCoupling(SolverSPH(model, SPHConfig(speed_of_sound=20.0, method="pcisph")))
     with pytest.raises(ValueError, match="substeps"):
         SceneStepper(model, fluid=fluid, substeps=0)
     b = newton.ModelBuilder()

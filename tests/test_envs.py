@@ -88,12 +88,13 @@ def test_vector_env_contract_seeding_and_single_equivalence():
     obs_b = _run(venv, actions)
     np.testing.assert_array_equal(obs_a, obs_b)
     assert len({round(float(x), 6) for x in obs_a[0, :, 0]}) == n  # each world its own cup start
-    # world 1 of the batch is the single env seeded 12 (world i gets seed + i): the same start and kinematics;
-    # the fluid only within the pressure solver's tolerance (its stopping test is over all worlds at once)
+    # world 1 of the batch is the single env seeded 12 (world i gets seed + i): the same start; after a step
+    # the fluid agrees only within the pressure solver's tolerance (its stopping test is over all worlds at
+    # once), and so does the cup, which the fluid pushes (two-way coupled): 4e-5 rad of tilt after one step
     env = SPHereEnv("Pour", device=DEVICE)
     single = [env.reset(seed=12)[0]] + [env.step(a[1])[0] for a in actions[:1]]
     np.testing.assert_array_equal(obs_a[0, 1], single[0])
-    np.testing.assert_allclose(obs_a[1, 1], single[1], atol=1e-5)
+    np.testing.assert_allclose(obs_a[1, 1], single[1], atol=2e-4)
     venv.close()
 
 
@@ -164,7 +165,9 @@ def test_vector_env_matches_gymnasium_sync_vector_env():
         o, r, t, tr, i = venv.step(a)
         np.testing.assert_array_equal(t, t_ref)
         np.testing.assert_array_equal(tr, tr_ref)
-        np.testing.assert_array_equal(o[:, :4], o_ref[:, :4])  # cup pose (kinematic)
+        # cup pose: the same commands; the water pushes the cup, and the water agrees within the pressure
+        # solver's tolerance (its stopping test is over all worlds of a model), so the pose does too
+        np.testing.assert_allclose(o[:, :4], o_ref[:, :4], atol=2e-3)
         np.testing.assert_array_equal(o[:, -1], o_ref[:, -1])  # episode time
         np.testing.assert_allclose(o, o_ref, atol=0.05)  # fluid fractions: to a particle or two
         np.testing.assert_allclose(r, r_ref, atol=0.05)
@@ -197,8 +200,9 @@ def test_forced_divergence_resets_one_world_only():
     assert "fluid solver" in info["divergence_cause"][1] and info["divergence_cause"][0] == ""
     assert trunc.tolist() == [False, True, False] and r[1] == 0.0
     np.testing.assert_allclose(obs[1], start[1], atol=1e-6)  # world 1 is back at its start
-    # the others went on: the same step as without the blow-up (to the pressure solver's tolerance)
-    np.testing.assert_array_equal(obs[[0, 2], :4], obs_ref[[0, 2], :4])
+    # the others went on: the same step as without the blow-up (to the pressure solver's tolerance, the cup
+    # too: the water pushes it)
+    np.testing.assert_allclose(obs[[0, 2], :4], obs_ref[[0, 2], :4], atol=2e-3)
     np.testing.assert_allclose(fluid[[0, 2]], fluid_ref[[0, 2]], atol=2e-3)
     assert np.abs(fluid[[0, 2]] - before[[0, 2]]).max() > 1e-3  # ... and did move
     assert sim.divergences.tolist() == [0, 1, 0]

@@ -71,7 +71,8 @@ def test_contract_and_equals_single_device():
         assert r.shape == (n,) and r.dtype == np.float64 and t.dtype == tr.dtype == np.bool_
         np.testing.assert_array_equal(t, t_ref)
         np.testing.assert_array_equal(tr, tr_ref)
-        np.testing.assert_array_equal(o[:, :4], o_ref[:, :4])  # cup pose: exact
+        # cup pose: the water pushes the cup (two-way), so it agrees to the pressure solver's tolerance too
+        np.testing.assert_allclose(o[:, :4], o_ref[:, :4], atol=2e-3)
         np.testing.assert_array_equal(o[:, -1], o_ref[:, -1])  # episode clock: exact
         np.testing.assert_allclose(o, o_ref, atol=0.05)  # fluid fractions: the pressure solver's tolerance
         np.testing.assert_allclose(r, r_ref, atol=0.05)
@@ -150,7 +151,7 @@ def test_divergence_resets_only_its_world():
     assert trunc.tolist() == [False, False, True, False] and r[2] == 0.0
     np.testing.assert_allclose(obs[2], start[2], atol=1e-6)
     np.testing.assert_array_equal(obs[:2], obs_ref[:2])  # the other device: untouched
-    np.testing.assert_array_equal(obs[3, :4], obs_ref[3, :4])
+    np.testing.assert_allclose(obs[3, :4], obs_ref[3, :4], atol=2e-3)  # the cup feels its water
     np.testing.assert_allclose(obs[3], obs_ref[3], atol=0.05)
     assert [t.sim.divergences.tolist() for t in env.tasks] == [[0, 0], [1, 0]]
     obs, r, term, trunc, info = env.step(a)  # NEXT_STEP does not apply: the world already restarted
@@ -178,7 +179,7 @@ def test_benchmark_falls_back_and_runs(tmp_path, capsys):
 
 def test_distributed_example_runs():
     """One spawned process per device, each its own vector env; the gathered batch equals one vector env of
-    all the worlds under the same seeds (the kinematics exactly)."""
+    all the worlds under the same seeds (the actions exactly, the cup poses to the solver's tolerance)."""
     sys.path.insert(0, str(ROOT / "envs" / "examples"))  # kept while the children spawn (they import it)
     try:
         import distributed_rollout
@@ -189,5 +190,5 @@ def test_distributed_example_runs():
     assert batch["obs"].shape == (2, 3, 11) and batch["rewards"].shape == (2, 2)
     ref = distributed_rollout.worker(0, "cpu", "Pour", 2, 2, 0)
     np.testing.assert_array_equal(batch["actions"], ref["actions"])
-    np.testing.assert_array_equal(batch["obs"][:, :, :4], ref["obs"][:, :, :4])
+    np.testing.assert_allclose(batch["obs"][:, :, :4], ref["obs"][:, :, :4], atol=2e-3)
     np.testing.assert_allclose(batch["obs"], ref["obs"], atol=0.05)

@@ -526,8 +526,8 @@ def test_rigid_bodies_in_several_worlds(tmp_path):
     assert z[0] == pytest.approx(z[1], abs=1e-6) and z[0] == pytest.approx(0.1, abs=5e-3)  # resting on the ground
 
 
-def test_rigid_bodies_need_wcsph(tmp_path):
-    """Two-way rigid coupling is WCSPH-only: a stage with a rigid body and pcisph/dfsph fails at load, naming
+def test_rigid_bodies_need_wcsph_or_dfsph(tmp_path):
+    """Two-way rigid coupling takes WCSPH or DFSPH: a stage with a rigid body and pcisph fails at load, naming
     the prim that set newton:sph:method (or the first fluid prim when the caller chose the method)."""
     st = new_stage(tmp_path / "r.usda")
     add_water(st, size=0.06)
@@ -537,13 +537,14 @@ def test_rigid_bodies_need_wcsph(tmp_path):
     for api in (UsdPhysics.RigidBodyAPI, UsdPhysics.CollisionAPI, UsdPhysics.MassAPI):
         api.Apply(crate.GetPrim())
     water = st.GetPrimAtPath("/World/Water")
-    attr(water, "newton:sph:method", Sdf.ValueTypeNames.Token, "dfsph")
+    attr(water, "newton:sph:method", Sdf.ValueTypeNames.Token, "pcisph")
     st.GetRootLayer().Save()
-    with pytest.raises(UsdSchemaError, match=r"^/World/Water\.newton:sph:method: is 'dfsph' \(set on this prim\)"
-                       r".*rigid bodies.*'wcsph'"):
+    with pytest.raises(UsdSchemaError, match=r"^/World/Water\.newton:sph:method: is 'pcisph' \(set on this prim\)"
+                       r".*rigid bodies.*'wcsph' or 'dfsph'"):
         load_usd(tmp_path / "r.usda", device="cpu")
     with pytest.raises(UsdSchemaError, match=r"^/World/Water\.newton:sph:method: is 'pcisph' \(given by the caller"):
         load_usd(tmp_path / "r.usda", device="cpu", method="pcisph")
+    assert load_usd(tmp_path / "r.usda", device="cpu", method="dfsph").stepper.fluid_rigid is not None
     scene = load_usd(tmp_path / "r.usda", device="cpu", method="wcsph")
     assert scene.stepper.fluid_rigid is not None
 

@@ -8,10 +8,13 @@ API: ``SolverSPH`` (fluid), ``SolverClothXPBD`` (cloth), ``FluidClothCoupling`` 
 What it provides, for all worlds at once and on the model's device:
 
 - building: a task adds one world to a :class:`WorldBuilder` (fluid blocks, an emitter, a cloth with handles,
-  a kinematic body, colliders); :class:`BatchedSim` replicates it ``num_worlds`` times
+  an actuated body, colliders); :class:`BatchedSim` replicates it ``num_worlds`` times
   (``ModelBuilder.replicate``) and finalizes the model;
-- stepping: ``step(handle_targets, body_targets)`` moves handles and kinematic bodies linearly to their targets
-  over the control step while the fluid, the cloth and their contact advance in fixed substeps;
+- stepping: ``step(handle_targets, body_targets)`` moves handles linearly to their targets over the control
+  step, and ramps the body's actuator targets the same way, while the fluid, the cloth, their contact and the
+  body advance in fixed substeps. The body is a MuJoCo body (Newton's ``SolverMuJoCo``) on a joint with three
+  driven degrees of freedom (x, z, angle about y; position-velocity actuators), two-way coupled to the fluid
+  (``FluidRigidCoupling``: the fluid's wall force on it goes into ``state.body_f``);
 - per-world reset (``reset_worlds(mask)``): the world's particles, flags, bodies, emitter and clock back to
   their initial values, and the fluid's per-particle warm start cleared (``SolverSPH.reset_particles``);
 - per-world health: after each control step a world whose particles are non-finite or faster than
@@ -43,6 +46,8 @@ from sphere_newton import SimulationDivergedError, SolverSPH, SPHConfig
 from sphere_newton.cloth import ClothConfig, SolverClothXPBD
 
 from sphere_newton.coupling.fluid_cloth import FluidClothCoupling
+from sphere_newton.coupling.fluid_rigid import FluidRigidCoupling
+from sphere_newton.scene.bodies import make_rigid_solver
 
 ACTIVE = int(newton.ParticleFlags.ACTIVE)
 
@@ -77,26 +82,20 @@ def set_handles(
 
 
 @wp.kernel
-def set_bodies(
-    prev: wp.array[wp.vec3],  # [N] (x, z, angle about y) at the start of the control step
-    target: wp.array[wp.vec3],
-    pivot_y: float,
+def set_body_targets(
+    prev: wp.array[wp.float32],  # [N * 3] actuator targets (x, z, angle) at the start of the control step
+    target: wp.array[wp.float32],  # [N * 3] ... at its end
     alpha: float,
-    inv_dt: float,
+    inv_control_dt: float,
     mask: wp.array[wp.int32],
-    body_q: wp.array[wp.transform],
-    body_qd: wp.array[wp.spatial_vector],
+    target_q: wp.array[wp.float32],  # Control.joint_target_q
+    target_qd: wp.array[wp.float32],  # Control.joint_target_qd
 ):
-    w = wp.tid()
-    if mask[w] == 0:
+    k = wp.tid()
+    if mask[k / 3] == 0:
         return
-    a = prev[w] + (target[w] - prev[w]) * alpha
-    q = wp.quat_from_axis_angle(wp.vec3(0.0, 1.0, 0.0), a[2])
-    pos = wp.vec3(a[0], pivot_y, a[1])
-    old = wp.transform_get_translation(body_q[w])
-    body_q[w] = wp.transform(pos, q)
-    rate = (target[w][2] - prev[w][2]) * inv_dt
-    body_qd[w] = wp.spatial_vector((pos - old) * inv_dt, wp.vec3(0.0, rate, 0.0))
+    target_q[k] = prev[k] + (target[k] - prev[k]) * alpha
+    target_qd[k] = (target[k] - prev[k]) * inv_control_dt
 
 
 @wp.kernel
@@ -269,10 +268,36 @@ class WorldBuilder:
     cloth_shape: tuple[int, int] | None = None  # grid vertices (nx, ny), row-major
     handles: list[list[int]] = field(default_factory=list)  # handle -> cloth particle indices it holds
     handle_points: list[tuple[float, float, float]] = field(default_factory=list)
-    body: int | None = None  # one kinematic body (driven by x, z, angle about y)
+    body: int | None = None  # one actuated body (x, z, angle about y), see add_actuated_body
     body_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    body_pivot_y: float = 0.0
     boxes: list[tuple[str, tuple, tuple]] = field(default_factory=list)  # static/body boxes to draw: name, c, h
+
+    def add_actuated_body(self, pose, stiffness: tuple[float, float], damping: tuple[float, float],
+                          label: str = "body") -> int:
+        """A body on a joint to the world with three driven degrees of freedom -- x, z (linear) and the angle
+        about y -- each with a MuJoCo position-velocity actuator (``stiffness``/``damping``: linear [N/m,
+        N s/m], angular [N m/rad, N m s/rad]) that tracks the commanded pose. The body starts at ``pose``
+        (x, z, angle); add its shapes (which give its mass) to the returned body index."""
+        x0, z0, a0 = (float(v) for v in pose)
+        b = self.builder
+        body = b.add_link(xform=wp.transform(wp.vec3(x0, 0.0, z0), wp.quat_from_axis_angle(wp.vec3(0.0, 1.0, 0.0),
+                                                                                           a0)), label=label)
+        mode = newton.JointTargetMode.POSITION_VELOCITY
+
+        def axis(a, q0, ke, kd):
+            return newton.ModelBuilder.JointDofConfig(axis=a, target_q=q0, target_ke=ke, target_kd=kd,
+                                                      actuator_mode=mode, armature=1.0e-3)
+
+        (ke_lin, ke_rot), (kd_lin, kd_rot) = stiffness, damping
+        joint = b.add_joint_d6(-1, body, linear_axes=[axis(newton.Axis.X, x0, ke_lin, kd_lin),
+                                                      axis(newton.Axis.Z, z0, ke_lin, kd_lin)],
+                               angular_axes=[axis(newton.Axis.Y, a0, ke_rot, kd_rot)], label=f"{label}_joint")
+        b.add_articulation([joint], label=f"{label}_articulation")
+        start = b.joint_q_start[joint]
+        b.joint_q[start:start + 3] = [x0, z0, a0]
+        self.body = body
+        self.body_pose = (x0, z0, a0)
+        return body
 
     def add_fluid_lattice(self, lower, upper, density: float = 1000.0) -> range:
         from sphere_newton.scene import add_fluid_block
@@ -461,16 +486,24 @@ class BatchedSim:
             self.handle_pos = self.handle_home.copy()
             self._handle_prev = wp.array(self.handle_pos.reshape(-1, 3), dtype=wp.vec3, device=dev)
             self._handle_target = wp.array(self.handle_pos.reshape(-1, 3), dtype=wp.vec3, device=dev)
-        # kinematic body (one per world)
+        # the actuated body (one per world): SolverMuJoCo steps it, FluidRigidCoupling gives it the fluid's force
         self.has_body = wb.body is not None
+        self.rigid = None
+        self.rigid_coupling = None
+        self.control = model.control()
         if self.has_body:
-            if self.bodies_per_world != 1:
-                raise RuntimeError("one kinematic body per world is supported")
+            if self.bodies_per_world != 1 or model.joint_coord_count != 3 * N:
+                raise RuntimeError("one actuated body per world (WorldBuilder.add_actuated_body) is supported")
             self.body_home = np.tile(np.asarray(wb.body_pose, np.float32), (N, 1))
-            self.body_pose = self.body_home.copy()
+            self.body_pose = self.body_home.copy()  # the commanded pose (actuator targets at the step's end)
             self.body_start = self.body_home.copy()  # the pose a reset puts it at (home + shift)
-            self._body_prev = wp.array(self.body_pose, dtype=wp.vec3, device=dev)
-            self._body_target = wp.array(self.body_pose, dtype=wp.vec3, device=dev)
+            self._body_prev = wp.array(self.body_pose.reshape(-1), dtype=wp.float32, device=dev)
+            self._body_target = wp.array(self.body_pose.reshape(-1), dtype=wp.float32, device=dev)
+            # MuJoCo-Warp on every device: MuJoCo's C library (use_mujoco_cpu) simulates one world only
+            self.rigid = make_rigid_solver(model, disable_contacts=True, use_mujoco_cpu=False)
+            self.rigid_coupling = FluidRigidCoupling(self.fluid, model)
+            self.fluid.substep_hooks.append(self.rigid_coupling)
+            self._rigid_out = model.state()
         # emitter
         self.emitter = wb.emitter
         if self.emitter is not None:
@@ -482,6 +515,9 @@ class BatchedSim:
         self.world_time = wp.zeros(N, dtype=float, device=dev)
         self._shift = wp.zeros(N, dtype=wp.vec3, device=dev)
         self.state = model.state()
+        if self.has_body:
+            newton.eval_fk(model, self.state.joint_q, self.state.joint_qd, self.state)
+            self._joint_q0 = wp.clone(self.state.joint_q)
         self._q0 = wp.clone(self.state.particle_q)
         self._qd0 = wp.clone(self.state.particle_qd)
         self._flags0 = wp.clone(model.particle_flags)
@@ -534,19 +570,24 @@ class BatchedSim:
         if self.has_body:
             self.body_pose[mask] = self.body_start[mask]
             for arr in (self._body_prev, self._body_target):
-                a = arr.numpy()
+                a = arr.numpy().reshape(-1, 3)
                 a[mask] = self.body_start[mask]
-                arr.assign(a)
-            bqd = state.body_qd.numpy()
-            bqd[mask] = 0.0
-            state.body_qd.assign(bqd)
+                arr.assign(a.reshape(-1))
+            q = state.joint_q.numpy().reshape(-1, 3)
+            qd = state.joint_qd.numpy().reshape(-1, 3)
+            q[mask] = self.body_start[mask]
+            qd[mask] = 0.0
+            state.joint_q.assign(q.reshape(-1))
+            state.joint_qd.assign(qd.reshape(-1))
+            newton.eval_fk(self.model, state.joint_q, state.joint_qd, state)
         self.resets += mask
         self._set_kinematics(1.0, m)
         self._sync_coupling()
 
     # ------------------------------------------------------------------ stepping
     def _set_kinematics(self, alpha: float, mask: wp.array | None = None) -> None:
-        """Handles and bodies of the worlds in ``mask`` (all if None) to ``prev + alpha (target - prev)``."""
+        """Handles (and the body's actuator targets) of the worlds in ``mask`` (all if None) to
+        ``prev + alpha (target - prev)``."""
         h = self.control_dt / self.substeps
         mask = self._all if mask is None else mask
         if self.num_handles:
@@ -555,9 +596,9 @@ class BatchedSim:
                               self._handle_target, self.num_handles, float(alpha), 1.0 / h, mask,
                               self.state.particle_q, self.state.particle_qd], device=self.device)
         if self.has_body:
-            wp.launch(set_bodies, dim=self.num_worlds,
-                      inputs=[self._body_prev, self._body_target, float(self.world.body_pivot_y), float(alpha),
-                              1.0 / h, mask, self.state.body_q, self.state.body_qd], device=self.device)
+            wp.launch(set_body_targets, dim=3 * self.num_worlds,
+                      inputs=[self._body_prev, self._body_target, float(alpha), 1.0 / self.control_dt, mask,
+                              self.control.joint_target_q, self.control.joint_target_qd], device=self.device)
 
     def _fluid_flagged(self) -> bool:
         try:
@@ -581,6 +622,8 @@ class BatchedSim:
                                   self._shift, self.world_time, self._emitted, self.model.particle_flags,
                                   state.particle_q,
                                   state.particle_qd], device=dev)
+            if self.rigid_coupling is not None:
+                self.rigid_coupling.begin()
             self.fluid.step(state, state, None, None, h)  # one substep of h (fixed): lock-step with the cloth
             if stop_on_flag and self._fluid_flagged():
                 return
@@ -588,6 +631,13 @@ class BatchedSim:
                 self.coupling.before_cloth(state)
                 self.cloth.step(state, state, None, None, h)
                 self.coupling.after_cloth(state, h)
+            if self.rigid is not None:  # the body after the fluid, with the fluid's wrench (SceneStepper's order)
+                state.body_f.zero_()
+                self.rigid_coupling.apply(state, h)
+                out = self._rigid_out
+                self.rigid.step(state, out, self.control, None, h)
+                for name in ("body_q", "body_qd", "joint_q", "joint_qd"):
+                    wp.copy(getattr(state, name), getattr(out, name))
             wp.launch(advance_clock, dim=self.num_worlds, inputs=[h, self.world_time], device=dev)
 
     def _snapshot(self):
@@ -595,7 +645,8 @@ class BatchedSim:
         snap = [wp.clone(s.particle_q), wp.clone(s.particle_qd), wp.clone(self.model.particle_flags),
                 wp.clone(self.world_time)]
         snap.append(wp.clone(self._emitted) if self.emitter is not None else None)
-        snap.append(wp.clone(s.body_q) if self.has_body else None)
+        snap.append([wp.clone(getattr(s, a)) for a in ("body_q", "body_qd", "joint_q", "joint_qd")]
+                    if self.has_body else None)
         snap.append(self.fluid.save_particle_state())
         return snap
 
@@ -608,7 +659,8 @@ class BatchedSim:
         if snap[4] is not None:
             wp.copy(self._emitted, snap[4])
         if snap[5] is not None:
-            wp.copy(s.body_q, snap[5])
+            for a, saved in zip(("body_q", "body_qd", "joint_q", "joint_qd"), snap[5]):
+                wp.copy(getattr(s, a), saved)
         self.fluid.restore_particle_state(snap[6])
         self._sync_coupling()
 
@@ -630,6 +682,8 @@ class BatchedSim:
                       inputs=[self.cloth_ids, self.cloth_per_world, s.particle_q, s.particle_qd, self._cloth_bad,
                               self._cloth_speed], device=self.device)
         bad = (self._health_bad.numpy() != 0) | (self._cloth_bad.numpy() != 0)
+        if self.has_body:
+            bad |= ~np.all(np.isfinite(s.joint_q.numpy().reshape(self.num_worlds, -1)), axis=1)
         self.cloth_speed = self._cloth_speed.numpy()
         return bad, self._health_speed.numpy(), self._health_ratio.numpy()
 
@@ -643,10 +697,10 @@ class BatchedSim:
                 self.handle_pos = np.asarray(handle_targets, np.float32).reshape(N, self.num_handles, 3).copy()
             self._handle_target.assign(self.handle_pos.reshape(-1, 3))
         if self.has_body:
-            self._body_prev.assign(self.body_pose)
+            self._body_prev.assign(self.body_pose.reshape(-1))
             if body_targets is not None:
                 self.body_pose = np.asarray(body_targets, np.float32).reshape(N, 3).copy()
-            self._body_target.assign(self.body_pose)
+            self._body_target.assign(self.body_pose.reshape(-1))
         snap = self._snapshot()
         handles_before = self.handle_pos.copy() if self.num_handles else None
         prev_before = self._handle_prev.numpy() if self.num_handles else None
@@ -717,7 +771,7 @@ class BatchedSim:
         if self.has_body:
             self.body_pose = body.copy()
             self._body_prev.assign(body_prev)
-            self._body_target.assign(self.body_pose)
+            self._body_target.assign(self.body_pose.reshape(-1))
 
     def _reset_in_step(self, mask: np.ndarray) -> None:
         """Reset ``mask``'s worlds before a repeated control step (the others keep their targets)."""
@@ -762,6 +816,11 @@ class BatchedSim:
         if not self.has_body:
             return None
         return self.state.body_q.numpy()[w]
+
+    def body_state(self) -> np.ndarray:
+        """The body's actual pose (N x 3: x, z, angle about y; its joint coordinates), which lags the
+        commanded ``body_pose`` by the actuators' response and sags under the water's weight."""
+        return self.state.joint_q.numpy().reshape(self.num_worlds, 3).copy()
 
     def diagnostics(self) -> dict:
         d = self.fluid.diagnostics()

@@ -329,20 +329,22 @@ class ClothTransport(Task):
 class Pour(Task):
     """Pour water from a cup into a target container.
 
-    Scene: a 0.8 x 0.4 x 0.5 m tank (a static container); a cup (kinematic body: inner 8 x 8 x 8 cm, walls
-    3 cm, five box shapes) whose pose (x, z, tilt about y) the actions drive, its pivot at the top of the wall
-    it pours over (+x); 80 water particles (spacing 1.5 cm) in it; a target container (four 3 cm walls,
-    inner 14 x 14 cm, 10 cm high) on the floor at x = 0.25 m. The cup starts at x = 0 (+/- 2 cm at random each
-    reset, with its water), z = 0.2 m, upright.
+    Scene: a 0.8 x 0.4 x 0.5 m tank (a static container); a 0.25 kg cup (inner 8 x 8 x 8 cm, walls 3 cm, five
+    box shapes), its pivot at the top of the wall it pours over (+x); 80 water particles (spacing 1.5 cm,
+    0.27 kg) in it; a target container (four 3 cm walls, inner 14 x 14 cm, 10 cm high) on the floor at
+    x = 0.25 m. The cup starts at x = 0 (+/- 2 cm at random each reset, with its water), z = 0.2 m, upright.
 
-    The cup is a kinematic body: the fluid feels its walls, it does not feel the fluid (the fluid's wrench on
-    bodies, ``FluidRigidCoupling``, is WCSPH-only; the envs run DFSPH; see docs/envs.md).
+    The cup is a MuJoCo body (Newton's ``SolverMuJoCo``) on a joint with three driven degrees of freedom (x, z,
+    tilt about y), each with a position-velocity actuator (``STIFFNESS``, ``DAMPING``) that tracks the commanded
+    pose; the fluid feels its walls, and it feels the fluid (``FluidRigidCoupling``: the water's weight and
+    sloshing push it off its commanded pose).
 
-    Action: ``Box(-1, 1, (3,))``: (dx, dz, dtilt) times (1 cm, 1 cm, 0.08 rad) per step; x in [-0.15, 0.3],
-    z in [0.15, 0.35] m, tilt in [0, 2.2] rad.
+    Action: ``Box(-1, 1, (3,))``: (dx, dz, dtilt) times (1 cm, 1 cm, 0.08 rad) per step, added to the commanded
+    pose (the actuators' target, ramped over the step); commanded x in [-0.15, 0.3], z in [0.15, 0.35] m, tilt
+    in [0, 2.2] rad.
 
-    Observation ``state`` (11): cup x, z, sin and cos of the tilt, the target's centre (3), the fractions of
-    the water in the cup, in the target and spilled, the episode time fraction.
+    Observation ``state`` (11): the cup's actual x, z, sin and cos of its tilt, the target's centre (3), the
+    fractions of the water in the cup, in the target and spilled, the episode time fraction.
 
     Reward per step: fraction in the target - fraction spilled - 0.01 |a|^2. Terminated on success (>= 80% in
     the target) or failure (> 50% spilled); truncated after 60 steps (3 s).
@@ -359,6 +361,11 @@ class Pour(Task):
     TARGET = ((0.25, 0.0, 0.05), (0.07, 0.07, 0.05))  # inner centre, inner half extents
     HOME = (0.0, 0.2, 0.0)
     WALL = 0.03
+    CUP_MASS = 0.25  # [kg], spread over the cup's walls (the water in it is 0.27 kg)
+    # the cup's actuators (x and z [N/m, N s/m], tilt [N m/rad, N m s/rad]): the full cup sags ~3 mm and
+    # ~0.01 rad under its weight; about critically damped
+    STIFFNESS = (2000.0, 30.0)
+    DAMPING = (60.0, 0.5)
 
     def fluid_config(self):
         return SPHConfig(method="dfsph", speed_of_sound=30.0, max_density_ratio=MAX_DENSITY_RATIO)
@@ -384,12 +391,6 @@ class Pour(Task):
             add_box_obstacle(b, c, h, label=name)
             w.boxes.append((name, c, h))
         x0, z0, _ = self.HOME
-        body = b.add_body(xform=wp.transform(wp.vec3(x0, 0.0, z0), wp.quat_identity()), label="cup",
-                          is_kinematic=True, mass=0.0)
-        cfg = newton.ModelBuilder.ShapeConfig(density=0.0)
-        cfg.has_particle_collision = True
-        cfg.has_shape_collision = False
-        self.cup_boxes = []
         inner = 0.08
         hi, ht = 0.5 * inner, 0.5 * t
         walls = (("cup_bottom", (-hi, 0.0, -inner - ht), (hi + t, hi + t, ht)),
@@ -397,13 +398,16 @@ class Pour(Task):
                  ("cup_+x", (ht, 0.0, -hi), (ht, hi + t, hi)),
                  ("cup_-y", (-hi, -hi - ht, -hi), (hi, ht, hi)),
                  ("cup_+y", (-hi, hi + ht, -hi), (hi, ht, hi)))
+        volume = sum(8.0 * h[0] * h[1] * h[2] for _, _, h in walls)
+        body = w.add_actuated_body(self.HOME, self.STIFFNESS, self.DAMPING, label="cup")
+        cfg = newton.ModelBuilder.ShapeConfig(density=self.CUP_MASS / volume)
+        cfg.has_particle_collision = True
+        cfg.has_shape_collision = False
+        self.cup_boxes = []
         for name, c, h in walls:
             b.add_shape_box(body, xform=wp.transform(wp.vec3(*c), wp.quat_identity()), hx=h[0], hy=h[1], hz=h[2],
                             cfg=cfg, label=name)
             self.cup_boxes.append((name, c, h))
-        w.body = body
-        w.body_pose = self.HOME
-        w.body_pivot_y = 0.0
         s = self.spacing
         w.add_fluid_lattice((x0 - inner, -hi + 0.005, z0 - inner), (x0, hi - 0.005, z0 - inner + 4 * s + 1e-4))
 
@@ -423,7 +427,7 @@ class Pour(Task):
         return None, pose
 
     def _cup_fraction(self, pts, active):
-        pose = self.sim.body_pose
+        pose = self.sim.body_state()
         c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
         rel = pts - np.stack([pose[:, 0], np.zeros_like(pose[:, 0]), pose[:, 1]], axis=1)[:, None, :]
         # into the body frame: rotate by -angle about y
@@ -443,7 +447,7 @@ class Pour(Task):
         return Measures(in_t.sum(axis=1) / total, spilled / total, {"in_cup": in_cup.sum(axis=1) / total})
 
     def state_obs(self, m):
-        pose = self.sim.body_pose
+        pose = self.sim.body_state()
         t = self.steps / self.max_steps
         target = np.tile(np.asarray(self.TARGET[0], np.float32), (self.num_worlds, 1))
         return np.concatenate([pose[:, :2], np.sin(pose[:, 2:3]), np.cos(pose[:, 2:3]), target,

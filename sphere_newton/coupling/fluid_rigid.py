@@ -3,10 +3,17 @@
 
 The fluid already feels body-attached shapes as walls (:mod:`sphere_newton.sph.boundary`, through
 ``state.body_q``). In every fluid substep, just before positions advance, :class:`FluidRigidCoupling` evaluates
-the same wall acceleration ``a_ik`` that WCSPH applied to fluid particle ``i`` from each body shape ``k``
-(pressure term ``-p_i/rho_i^2 rho0 grad gamma_k`` plus the hydrostatic wall term) and adds the opposite
-impulse ``-m_i a_ik dt`` (force at the wall point ``x_i - d n``, torque about the body's COM) to the body.
-After the fluid step the summed impulse divided by the step is the body wrench for the rigid solver's step
+the wall acceleration ``a_ik`` the fluid solver gave particle ``i`` from each body shape ``k`` in that substep
+and adds the opposite impulse ``-m_i a_ik dt`` (force at the wall point ``x_i - d n``, torque about the body's
+COM) to the body:
+
+- WCSPH: the explicit pressure term ``-p_i/rho_i^2 rho0 grad gamma_k`` plus the hydrostatic wall term;
+- DFSPH: the wall part of both velocity solves, ``-(k_i^div + k_i^dens) rho0 grad gamma_k`` (each solve's
+  ``k_i`` is the sum of the increments it applied, warm start included, all at the substep's positions),
+  plus the hydrostatic wall term of the non-pressure forces (with the pressure they read).
+
+The fluid's last-resort wall contact (``advance_position``) adds what it takes out of particles touching a
+body (``SolverSPH.wall_impulse``). After the fluid step the summed impulse divided by the step is the body wrench for the rigid solver's step
 (Newton's ``SolverMuJoCo``), so over a coupled step the fluid and the bodies exchange exactly equal and
 opposite momentum (the bodies react one step later: a lagged, explicit coupling).
 """
@@ -20,7 +27,7 @@ import newton
 
 from ..sph.boundary import Colliders, collider_terms
 from ..sph.diagnostics import F_DT, diverged
-from ..sph.params import BOUNDARY_PRESSURE, FluidParams, is_fluid, wall_support_accel
+from ..sph.params import BOUNDARY_PRESSURE, METHOD_DFSPH, FluidParams, is_fluid, wall_support_accel
 
 
 @wp.kernel
@@ -36,6 +43,8 @@ def accumulate_body_reaction(
     rest_density: wp.array[float],
     density: wp.array[float],
     pressure: wp.array[float],
+    kappa_divergence: wp.array[float],
+    kappa_density: wp.array[float],
     gravity: wp.array[wp.vec3],
     status: wp.array[wp.int32],
     stats: wp.array[wp.float32],
@@ -55,6 +64,9 @@ def accumulate_body_reaction(
     p = pressure[i]
     rho0 = rest_density[i]
     mi = mass[i]
+    kappa = p / (rho * rho)  # the wall's pressure factor (WCSPH: explicit; DFSPH: what both solves applied)
+    if params.method == METHOD_DFSPH:
+        kappa = kappa_divergence[i] + kappa_density[i]
     for k in range(colliders.count):
         b = colliders.body[k]
         if b < 0:
@@ -65,7 +77,7 @@ def accumulate_body_reaction(
         gs, gv, d, n, sup = collider_terms(colliders, k, body_q, xi, params.h, g)
         if gs <= 0.0 and wp.length(sup) == 0.0:
             continue
-        a = -(p / (rho * rho)) * rho0 * gv + wall_support_accel(p, rho, rho0, sup, g, params.h)
+        a = -kappa * rho0 * gv + wall_support_accel(p, rho, rho0, sup, g, params.h)
         f = -mi * a  # force of particle i on the body
         com = wp.transform_point(body_q[b], body_com[b])
         arm = (xi - d * n) - com
@@ -73,9 +85,14 @@ def accumulate_body_reaction(
 
 
 @wp.kernel
-def impulse_to_wrench(impulse: wp.array[wp.spatial_vector], inv_dt: float, body_f: wp.array[wp.spatial_vector]):
+def impulse_to_wrench(
+    impulse: wp.array[wp.spatial_vector],
+    contact_impulse: wp.array[wp.spatial_vector],
+    inv_dt: float,
+    body_f: wp.array[wp.spatial_vector],
+):
     b = wp.tid()
-    body_f[b] = body_f[b] + impulse[b] * inv_dt
+    body_f[b] = body_f[b] + (impulse[b] + contact_impulse[b]) * inv_dt
 
 
 class FluidRigidCoupling:
@@ -85,14 +102,15 @@ class FluidRigidCoupling:
     then per coupled step call :meth:`begin`, step the fluid, and :meth:`apply` (adds the fluid's wrench to
     ``state.body_f``) before stepping the rigid solver.
 
-    Only WCSPH with the pressure boundary is supported: its wall force is an explicit force the reaction can
-    be read from (PCISPH/DFSPH would need their iterated wall terms as well).
+    WCSPH and DFSPH with the pressure boundary are supported (PCISPH would need its iterated wall term per
+    iteration: it raises).
     """
 
     def __init__(self, fluid, model: newton.Model | None = None):
         cfg = fluid.config
-        if cfg.method != "wcsph":
-            raise ValueError(f"SPHConfig.method must be 'wcsph' for two-way rigid coupling; got {cfg.method!r}")
+        if cfg.method not in ("wcsph", "dfsph"):
+            raise ValueError(f"SPHConfig.method must be 'wcsph' or 'dfsph' for two-way rigid coupling; got "
+                             f"{cfg.method!r}")
         if cfg.boundary != "pressure":
             raise ValueError(f"SPHConfig.boundary must be 'pressure' for two-way rigid coupling; got {cfg.boundary!r}")
         if cfg.neighbor_search != "hashgrid":
@@ -109,7 +127,8 @@ class FluidRigidCoupling:
         wp.launch(
             accumulate_body_reaction, dim=self.model.particle_count,
             inputs=[solver.params, solver.colliders, body_q, self.model.body_com, view.x, view.mass, view.flags,
-                    view.world, view.rest_density, view.density, view.pressure, self.model.gravity, solver.status,
+                    view.world, view.rest_density, view.density, view.pressure, view.kappa_divergence,
+                    view.kappa_density, self.model.gravity, solver.status,
                     solver.stats, self.impulse],
             device=self.model.device,
         )
@@ -118,13 +137,15 @@ class FluidRigidCoupling:
         pass
 
     def begin(self) -> None:
-        """Start a coupled step: zero the impulse accumulator."""
+        """Start a coupled step: zero the impulse accumulators (ours and the fluid's wall contact's)."""
         self.impulse.zero_()
+        self.fluid.wall_impulse.zero_()
 
     def apply(self, state: newton.State, dt: float) -> None:
         """Add the impulse the fluid gave the bodies during the last fluid step of ``dt`` as the wrench
         ``impulse / dt`` to ``state.body_f`` (world frame, torque about the COM)."""
-        wp.launch(impulse_to_wrench, dim=self.model.body_count, inputs=[self.impulse, 1.0 / float(dt), state.body_f],
+        wp.launch(impulse_to_wrench, dim=self.model.body_count,
+                  inputs=[self.impulse, self.fluid.wall_impulse, 1.0 / float(dt), state.body_f],
                   device=self.model.device)
         if self.track_total:
-            self.total_impulse += self.impulse.numpy().sum(axis=0)
+            self.total_impulse += self.impulse.numpy().sum(axis=0) + self.fluid.wall_impulse.numpy().sum(axis=0)

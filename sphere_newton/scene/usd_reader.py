@@ -878,15 +878,16 @@ def load_usd(
         spacing = _spacing_for_particles(sum(f.volume for f in volumes), built_emitters, particles,
                                          spacing_for_count)
 
-    # --- two-way rigid coupling is WCSPH-only (coupling/fluid_rigid.py): refuse other methods up front
-    if has_fluid and _stage_has_bodies(desc.stage) and (config.method != "wcsph" or config.boundary != "pressure"):
-        key, value = ("method", config.method) if config.method != "wcsph" else ("boundary", config.boundary)
+    # --- two-way rigid coupling is WCSPH/DFSPH-only (coupling/fluid_rigid.py): refuse other methods up front
+    coupled_method = config.method in ("wcsph", "dfsph")
+    if has_fluid and _stage_has_bodies(desc.stage) and (not coupled_method or config.boundary != "pressure"):
+        key, value = ("method", config.method) if not coupled_method else ("boundary", config.boundary)
         where = desc.sph_settings_source.get(key) or (desc.fluids or desc.emitters)[0].path
         origin = "set on this prim" if desc.sph_settings_source.get(key) == where and desc.sph_settings.get(
             key) == value else "given by the caller (method/config)"
         raise UsdSchemaError(where, SPH_NS + key, f"is {value!r} ({origin}), but the stage has rigid bodies "
-                             "(PhysicsRigidBodyAPI) and two-way fluid-rigid coupling needs method 'wcsph' with "
-                             "boundary 'pressure' (docs/coupling.md)")
+                             "(PhysicsRigidBodyAPI) and two-way fluid-rigid coupling needs method 'wcsph' or "
+                             "'dfsph' with boundary 'pressure' (docs/coupling.md)")
 
     # --- one world
     up = {"X": newton.Axis.X, "Y": newton.Axis.Y, "Z": newton.Axis.Z}[desc.up_axis]

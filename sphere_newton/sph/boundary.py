@@ -256,6 +256,59 @@ def sample_colliders(
 
 
 @wp.func
+def nearest_wall(
+    c: Colliders, body_q: wp.array[wp.transform], x: wp.vec3, world: int, h: float
+) -> tuple[float, wp.vec3, int]:
+    """The nearest collider of ``world`` to point x: its distance, its normal (into the fluid) and its index."""
+    d_min = float(FAR)
+    n_min = wp.vec3(0.0, 0.0, 1.0)
+    k_min = int(-1)
+    for k in range(c.count):
+        w = c.world[k]
+        if w >= 0 and w != world:
+            continue
+        gs, gv, d, n, sup = collider_terms(c, k, body_q, x, h, wp.vec3(0.0))
+        if d < d_min:
+            d_min = d
+            n_min = n
+            k_min = k
+    return d_min, n_min, k_min
+
+
+@wp.func
+def body_point_velocity(
+    body_q: wp.array[wp.transform], body_qd: wp.array[wp.spatial_vector], body_com: wp.array[wp.vec3], b: int,
+    x: wp.vec3,
+) -> wp.vec3:
+    """Velocity of body ``b``'s material point at x (``body_qd``: Newton's COM twist, world frame)."""
+    twist = body_qd[b]
+    com = wp.transform_point(body_q[b], body_com[b])
+    return wp.spatial_top(twist) + wp.cross(wp.spatial_bottom(twist), x - com)
+
+
+@wp.func
+def wall_velocity_flux(
+    c: Colliders, body_q: wp.array[wp.transform], body_qd: wp.array[wp.spatial_vector], body_com: wp.array[wp.vec3],
+    x: wp.vec3, world: int, h: float, g: wp.vec3,
+) -> float:
+    """``sum_k grad gamma_k . v_k(x)`` over the body-attached colliders of ``world``: how fast moving walls
+    sweep wall volume past point x (``v_k``: the body's velocity at x; ``body_qd`` is Newton's COM twist)."""
+    flux = float(0.0)
+    for k in range(c.count):
+        b = c.body[k]
+        if b < 0:
+            continue
+        w = c.world[k]
+        if w >= 0 and w != world:
+            continue
+        gs, gv, d, n, sup = collider_terms(c, k, body_q, x, h, g)
+        if gs <= 0.0:
+            continue
+        flux += wp.dot(gv, body_point_velocity(body_q, body_qd, body_com, b, x))
+    return flux
+
+
+@wp.func
 def face_viscosity(
     p: wp.vec3, v: wp.vec3, axis: int, side: float, face: float, lo: wp.vec3, hi: wp.vec3, rho_i: float,
     rho0: float, h: float, ell: float, alpha: float, c0: float, kind: int,

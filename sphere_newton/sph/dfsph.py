@@ -4,7 +4,8 @@
 Two velocity solvers share one per-particle factor. For a pressure-like unknown ``k_i`` (= p_i / rho_i^2) the
 velocity correction is ``dv_i = -dt (sum_j m_j (k_i + k_j) grad W_ij + k_i rho0 grad gamma_i)`` (the wall
 is the continuum of boundary.py, acting with the particle's own ``k_i``), and the density rate is
-``Drho_i/Dt = sum_j m_j (v_i - v_j) . grad W_ij + rho0 grad gamma_i . v_i``. One particle's ``k_i`` changes
+``Drho_i/Dt = sum_j m_j (v_i - v_j) . grad W_ij + rho0 sum_k grad gamma_ik . (v_i - v_k)`` (``v_k``: the
+velocity of wall k at x_i, zero for static walls). One particle's ``k_i`` changes
 its own rate by ``-dt k_i D_i`` with
 
     D_i = |sum_j m_j grad W_ij + rho0 grad gamma_i|^2 + sum_j m_i m_j |grad W_ij|^2,
@@ -135,12 +136,14 @@ def dfsph_error(
     rest_density: wp.array[float],
     density: wp.array[float],
     wall_grad: wp.array[wp.vec3],
+    wall_flux: wp.array[float],
     factor: wp.array[float],
     stats: wp.array[wp.float32],
     kappa_sum: wp.array[float],
     kappa: wp.array[float],
 ):
-    """The density (or rate) error of each particle under the current velocities, and its ``k`` increment."""
+    """The density (or rate) error of each particle under the current velocities (relative to the walls'),
+    and its ``k`` increment."""
     tid = wp.tid()
     i = order[tid]
     if not is_fluid(flags, rest_density, i):
@@ -149,7 +152,7 @@ def dfsph_error(
     xi = x[i]
     vi = v[i]
     rho0 = rest_density[i]
-    rate = rho0 * wp.dot(wall_grad[i], vi)
+    rate = rho0 * (wp.dot(wall_grad[i], vi) - wall_flux[i])
     n = neighbor_count.shape[0]
     for k in range(neighbor_count[i]):
         j = neighbors[k * n + i]
@@ -252,7 +255,7 @@ class DFSPHSolver:
             wp.launch(
                 dfsph_error, dim=n,
                 inputs=[s.params, mode, s.neighbors.order, s.neighbor_list, s.neighbor_count,
-                        x, v, mass, flags, world, rest_density, density, s.wall_grad,
+                        x, v, mass, flags, world, rest_density, density, s.wall_grad, s.wall_flux,
                         s.dfsph_factor, s.stats, kappa_sum, self.kappa],
                 device=model.device,
             )

@@ -13,7 +13,15 @@ import newton
 from newton.solvers import SolverBase
 from newton.solvers.experimental.coupled import CouplingInterface
 
-from .boundary import Colliders, build_colliders, sample_colliders, wall_viscosity_accel
+from .boundary import (
+    Colliders,
+    body_point_velocity,
+    build_colliders,
+    nearest_wall,
+    sample_colliders,
+    wall_velocity_flux,
+    wall_viscosity_accel,
+)
 from .config import SPHConfig
 from .diagnostics import (
     F_AMAX,
@@ -224,9 +232,12 @@ def compute_density(
     factor: wp.array[float],
     neighbors: wp.array[wp.int32],
     neighbor_count: wp.array[wp.int32],
+    body_qd: wp.array[wp.spatial_vector],
+    body_com: wp.array[wp.vec3],
+    wall_flux: wp.array[float],
 ):
     """Density (fluid sum plus the wall integral), the wall terms, the Tait pressure (WCSPH) and the DFSPH
-    factor, and the neighbour list the later passes of the substep read (``neighbors[k * n + i]``, the k-th
+    factor and moving-wall flux, and the neighbour list the later passes of the substep read (``neighbors[k * n + i]``, the k-th
     neighbour of particle i: its fluid particles of the same world within the support radius, in grid order);
     flags NaN, density blow-up and a full list."""
     tid = wp.tid()
@@ -290,6 +301,9 @@ def compute_density(
         rho += rho0 * gamma
         grad = gv
         support = sup
+        if dfsph and params.moving_walls != 0:
+            wall_flux[i] = wall_velocity_flux(colliders, body_q, body_qd, body_com, xi, w, params.h,
+                                              gravity[wp.max(w, 0)])
     density[i] = rho
     wall_grad[i] = grad
     wall_support[i] = support
@@ -429,10 +443,18 @@ def advance_position(
     flags: wp.array[wp.int32],
     x: wp.array[wp.vec3],
     v: wp.array[wp.vec3],
+    mass: wp.array[float],
+    body_qd: wp.array[wp.spatial_vector],
+    body_com: wp.array[wp.vec3],
+    wall_impulse: wp.array[wp.spatial_vector],
 ):
     """Update velocities (``v + dt a``, or the XSPH-smoothed ones) and positions, keep particles out of
     colliders, count the ones that leave the domain, and flag NaNs and speed blow-ups (a flagged substep
-    writes nothing, so the state never holds NaNs). Also reduces the largest speed for the next CFL step."""
+    writes nothing, so the state never holds NaNs). Also reduces the largest speed for the next CFL step.
+
+    The last-resort wall contact takes out the particle's velocity into the nearest collider relative to the
+    collider's own velocity; on a body-attached collider the momentum it takes out goes to ``wall_impulse``
+    (per body, force part and torque about the COM), which two-way coupling hands to the body."""
     i = wp.tid()
     if not is_fluid(flags, rest_density, i) or diverged(status):
         return
@@ -450,22 +472,31 @@ def advance_position(
     if speed > params.max_speed:
         flag_divergence(status, stats, S_SPEED, speed)
         return
-    gamma, grad, d_min, n, sup = sample_colliders(colliders, body_q, xi, world[i], params.h, wp.vec3(0.0))
+    d_min, n, k_min = nearest_wall(colliders, body_q, xi, world[i], params.h)
+    r = 0.25 * params.spacing
     if params.boundary == BOUNDARY_SIMPLE:
         r = 0.5 * params.spacing
-        if d_min < r:
-            xi += n * (r - d_min)
-            vn = wp.dot(vi, n)
-            if vn < 0.0:
-                vt = vi - vn * n
-                vi = vt * wp.sqrt(1.0 - params.absorption) - params.restitution * vn * n
-    else:
-        r = 0.25 * params.spacing
-        if d_min < r:
-            xi += n * (r - d_min)
-            vn = wp.dot(vi, n)
-            if vn < 0.0:
-                vi -= vn * n
+    if d_min < r:
+        xi += n * (r - d_min)
+        b = int(-1)
+        vw = wp.vec3(0.0)
+        if k_min >= 0:
+            b = colliders.body[k_min]
+        if b >= 0:
+            vw = body_point_velocity(body_q, body_qd, body_com, b, xi)
+        vrel = vi - vw
+        vn = wp.dot(vrel, n)
+        if vn < 0.0:
+            v_before = vi
+            if params.boundary == BOUNDARY_SIMPLE:
+                vt = vrel - vn * n
+                vi = vw + vt * wp.sqrt(1.0 - params.absorption) - params.restitution * vn * n
+            else:
+                vi = vi - vn * n
+            if b >= 0:
+                f = mass[i] * (v_before - vi)  # the impulse the particle gives the body
+                com = wp.transform_point(body_q[b], body_com[b])
+                wp.atomic_add(wall_impulse, b, wp.spatial_vector(f, wp.cross(xi - com, f)))
     x[i] = xi
     v[i] = vi
     stripe_max(stats, F_VMAX, i, wp.length(vi))
@@ -638,6 +669,7 @@ class SolverSPH(SolverBase, CouplingInterface):
         p.df_div_min_iter = config.dfsph_divergence_min_iterations
         p.df_div_max_iter = config.dfsph_divergence_max_iterations
         p.iteration_target = config.iteration_target
+        p.moving_walls = int(self.colliders.count > 0 and bool(np.any(self.colliders.body.numpy() >= 0)))
         # each world at its own place in the neighbour grid: a lattice of pitch domain (or particle) extent
         if self.domain is not None:
             extent = np.subtract(self.domain[1], self.domain[0])
@@ -671,6 +703,14 @@ class SolverSPH(SolverBase, CouplingInterface):
         self.wall_grad = wp.zeros(m, dtype=wp.vec3, device=device)
         self.wall_support = wp.zeros(m, dtype=wp.vec3, device=device)
         self._no_bodies = wp.zeros(1, dtype=wp.transform, device=device)  # no allocation inside a step
+        self._no_body_qd = wp.zeros(1, dtype=wp.spatial_vector, device=device)
+        self._body_qd = self._no_body_qd  # the stepped state's body twists (DFSPH's moving walls), see step()
+        self._body_com = model.body_com if model.body_count else wp.zeros(1, dtype=wp.vec3, device=device)
+        # DFSPH: sum_k grad gamma_k . v_wall over body-attached colliders (zero if there are none)
+        self.wall_flux = wp.zeros(m, dtype=float, device=device)
+        # momentum the wall contact of advance_position took out of particles on each body (summed until a
+        # coupling zeroes it: FluidRigidCoupling hands it to the bodies)
+        self.wall_impulse = wp.zeros(max(model.body_count, 1), dtype=wp.spatial_vector, device=device)
         status = np.zeros(STATUS_SIZE, np.int32)
         status[S_BAD_SUBSTEP] = NO_SUBSTEP
         self.status = wp.array(status, dtype=wp.int32, device=device)
@@ -745,6 +785,7 @@ class SolverSPH(SolverBase, CouplingInterface):
             wp.copy(state_out.particle_q, state_in.particle_q)
             wp.copy(state_out.particle_qd, state_in.particle_qd)
         body_q = state_in.body_q if state_in.body_q is not None else self._no_bodies
+        self._body_qd = state_in.body_qd if state_in.body_qd is not None else self._no_body_qd
         wp.launch(begin_step, dim=1, inputs=[float(dt), self.status, self.stats], device=device)
         # the largest speed for the first substep's CFL step; later substeps get it from advance_position
         wp.launch(reduce_speed, dim=model.particle_count,
@@ -792,7 +833,7 @@ class SolverSPH(SolverBase, CouplingInterface):
             inputs=[p, c, body_q, grid, self.neighbors.cells, self.neighbors.order, x, mass, flags, world, rest_density,
                     self.status, self.stats, density,
                     pressure, self.wall_grad, model.gravity, self.wall_support, self.dfsph_factor, self.neighbor_list,
-                    self.neighbor_count],
+                    self.neighbor_count, self._body_qd, self._body_com, self.wall_flux],
             device=device,
         )
         if self.dfsph is not None:
@@ -832,7 +873,7 @@ class SolverSPH(SolverBase, CouplingInterface):
         wp.launch(
             advance_position, dim=n,
             inputs=[p, c, body_q, rest_density, world, self.accel, accel_p, v_smoothed, use_smoothed,
-                    self.status, self.stats, flags, x, v],
+                    self.status, self.stats, flags, x, v, mass, self._body_qd, self._body_com, self.wall_impulse],
             device=device,
         )
         for hook in self.substep_hooks:
@@ -860,7 +901,6 @@ class SolverSPH(SolverBase, CouplingInterface):
         wp.launch(advance_velocity, dim=n,
                   inputs=[flags, rest_density, self.stats, self.accel, self.accel_p, v, self.v_new], device=device)
         self.dfsph.correct_density(view, self.v_new)
-        self.dfsph.pressure(view)
         v_final = self.v_new
         if self.v_smooth is not None:
             wp.launch(xsph_smooth, dim=n,
@@ -868,12 +908,13 @@ class SolverSPH(SolverBase, CouplingInterface):
                               x, self.v_new, mass, flags, world, rest_density, density, self.v_smooth],
                       device=device)
             v_final = self.v_smooth
-        for hook in self.substep_hooks:
+        for hook in self.substep_hooks:  # view.pressure still holds what nonpressure_forces read
             hook.before_advance(self, view, body_q)
+        self.dfsph.pressure(view)
         wp.launch(
             advance_position, dim=n,
             inputs=[p, self.colliders, body_q, rest_density, world, self.accel, self.accel_p, v_final, 1,
-                    self.status, self.stats, flags, x, v],
+                    self.status, self.stats, flags, x, v, mass, self._body_qd, self._body_com, self.wall_impulse],
             device=device,
         )
         for hook in self.substep_hooks:

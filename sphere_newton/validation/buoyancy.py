@@ -34,8 +34,10 @@ BOX_HALF_WIDTH = 0.1  # [m]
 DRAFT_TOLERANCE = 0.03
 
 
-def build_buoyancy(box_density: float, spacing: float = 0.02, device=None, substeps: int = 10):
-    """Tank, water at rest, a free box just above the surface; returns (model, fluid, stepper, body)."""
+def build_buoyancy(box_density: float, spacing: float = 0.02, device=None, substeps: int = 10,
+                   method: str = "wcsph"):
+    """Tank, water at rest, a free box just above the surface; returns (model, fluid, stepper, body). The
+    fluid runs ``method`` (WCSPH or DFSPH: the two the two-way rigid coupling takes)."""
     builder = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, -9.81))
     SolverSPH.register_custom_attributes(builder)
     builder.begin_world()
@@ -46,7 +48,7 @@ def build_buoyancy(box_density: float, spacing: float = 0.02, device=None, subst
                         (BOX_HALF_WIDTH, BOX_HALF_WIDTH, BOX_HEIGHT / 2), box_density)
     builder.end_world()
     model = builder.finalize(device=device)
-    fluid = SolverSPH(model, SPHConfig(viscosity_alpha=0.1))
+    fluid = SolverSPH(model, SPHConfig(method=method, viscosity_alpha=0.1))
     stepper = SceneStepper(model, fluid=fluid, rigid=make_rigid_solver(model), frame_dt=1.0 / 60.0,
                            substeps=substeps)
     return model, fluid, stepper, body
@@ -69,9 +71,9 @@ def surface_height(fluid: SolverSPH, state: newton.State, top: float = 0.3, worl
 
 
 def run_box(box_density: float, spacing: float = 0.02, duration: float = 2.5, average: float = 0.5, device=None,
-            progress=None) -> dict:
+            progress=None, method: str = "wcsph") -> dict:
     """Drop one box and report where it settled."""
-    model, fluid, stepper, body = build_buoyancy(box_density, spacing, device)
+    model, fluid, stepper, body = build_buoyancy(box_density, spacing, device, method=method)
     # the detector's reading on the initial lattice (whose surface is its top layer's top: the block holds
     # whole layers), before anything moves
     fluid.step(stepper.state, stepper.state, None, None, 1.0e-6)
