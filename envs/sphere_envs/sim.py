@@ -659,7 +659,7 @@ class BatchedSim:
         if snap[4] is not None:
             wp.copy(self._emitted, snap[4])
         if snap[5] is not None:
-            for a, saved in zip(("body_q", "body_qd", "joint_q", "joint_qd"), snap[5]):
+            for a, saved in zip(("body_q", "body_qd", "joint_q", "joint_qd"), snap[5], strict=True):
                 wp.copy(getattr(s, a), saved)
         self.fluid.restore_particle_state(snap[6])
         self._sync_coupling()

@@ -13,9 +13,10 @@ COM) to the body:
   plus the hydrostatic wall term of the non-pressure forces (with the pressure they read).
 
 The fluid's last-resort wall contact (``advance_position``) adds what it takes out of particles touching a
-body (``SolverSPH.wall_impulse``). After the fluid step the summed impulse divided by the step is the body wrench for the rigid solver's step
-(Newton's ``SolverMuJoCo``), so over a coupled step the fluid and the bodies exchange exactly equal and
-opposite momentum (the bodies react one step later: a lagged, explicit coupling).
+body (``SolverSPH.wall_impulse``). After the fluid step the summed impulse divided by the step is the body
+wrench for the rigid solver's step (Newton's ``SolverMuJoCo``), so over a coupled step the fluid and the
+bodies exchange exactly equal and opposite momentum (the bodies react one step later: a lagged, explicit
+coupling).
 """
 
 from __future__ import annotations

@@ -236,9 +236,10 @@ def compute_density(
     body_com: wp.array[wp.vec3],
     wall_flux: wp.array[float],
 ):
-    """Density (fluid sum plus the wall integral), the wall terms, the Tait pressure (WCSPH) and the DFSPH
-    factor and moving-wall flux, and the neighbour list the later passes of the substep read (``neighbors[k * n + i]``, the k-th
-    neighbour of particle i: its fluid particles of the same world within the support radius, in grid order);
+    """Density (fluid sum plus the wall integral), the wall terms, the Tait pressure (WCSPH), the DFSPH
+    factor and moving-wall flux, and the neighbour list the later passes of the substep read
+    (``neighbors[k * n + i]``, the k-th neighbour of particle i: its fluid particles of the same world within
+    the support radius, in grid order);
     flags NaN, density blow-up and a full list."""
     tid = wp.tid()
     i = order[tid]
