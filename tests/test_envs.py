@@ -26,14 +26,14 @@ DEVICE = "cpu"
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_registration_and_entry_point():
+def test_registration_and_fresh_make():
     for name in TASKS:
         assert f"SPHere/{name}-v0" in gym.registry
-    eps = importlib.metadata.entry_points(group="gymnasium.envs")
-    ep = [e for e in eps if e.name == "SPHere"]
-    assert ep and ep[0].value == "sphere_envs:register_envs"
-    # Gymnasium 1.x imports the package named before ':' in a fresh interpreter
-    code = ("import gymnasium as gym; e = gym.make('sphere_envs:SPHere/Pour-v0', device='cpu'); "
+    eps = importlib.metadata.distribution("sphere-newton").entry_points
+    assert not [e for e in eps if e.group == "gymnasium.envs"]  # Gymnasium 1.x loads no such group
+    # a fresh interpreter makes an env without `import sphere_envs` (the startup hook registered the ids,
+    # tests/test_envs_registration.py)
+    code = ("import gymnasium as gym; e = gym.make('SPHere/Pour-v0', device='cpu'); "
             "o, _ = e.reset(seed=0); print(o.shape)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]

@@ -1,33 +1,22 @@
 # SPDX-License-Identifier: Apache-2.0
 """Gymnasium environments for fluid-cloth tasks on sphere-newton, batched over Newton worlds.
 
-``import sphere_envs`` registers ``SPHere/ClothCatch-v0``, ``SPHere/ClothTransport-v0`` and ``SPHere/Pour-v0``
-(``gymnasium.make`` for one world, ``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")`` for N
-worlds in one model). The distribution also advertises :func:`register_envs` under the ``gymnasium.envs`` entry
-point group. Gymnasium 1.x no longer loads that group by itself: ``gymnasium.make("sphere_envs:SPHere/Pour-v0")``
-imports the package on the fly.
+``SPHere/ClothCatch-v0``, ``SPHere/ClothTransport-v0`` and ``SPHere/Pour-v0`` (``gymnasium.make`` for one world,
+``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")`` for N worlds in one model). An installed
+distribution registers them as soon as ``gymnasium`` is imported, without importing this package (a ``.pth``
+startup hook, ``envs/_sphere_envs_gym.py``, loads :mod:`sphere_envs._registry` alone). ``import sphere_envs``
+registers them too, with the same :func:`register_envs` (idempotent), which is what counts where the hook
+does not run (a checkout on ``PYTHONPATH`` without ``pip install``, ``python -S``).
 """
 
 from __future__ import annotations
 
+# `from . import` binds the attribute even where the startup hook loaded sphere_envs._registry before the package
+from . import _registry  # noqa: F401
+from ._registry import NAMESPACE, TASK_NAMES, register_envs
 from .tasks import TASKS
 
-__all__ = ["TASKS", "register_envs"]
-
-NAMESPACE = "SPHere"
-
-
-def register_envs() -> None:
-    """Register the tasks with Gymnasium (idempotent)."""
-    import gymnasium as gym
-
-    for name in TASKS:
-        env_id = f"{NAMESPACE}/{name}-v0"
-        if env_id in gym.registry:
-            continue
-        gym.register(id=env_id, entry_point="sphere_envs.env:SPHereEnv",
-                     vector_entry_point="sphere_envs.env:SPHereVectorEnv", kwargs={"task": name},
-                     disable_env_checker=False)
+__all__ = ["NAMESPACE", "TASKS", "TASK_NAMES", "register_envs"]
 
 
 def __getattr__(name):
