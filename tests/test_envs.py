@@ -261,6 +261,38 @@ def test_training_example_runs():
     assert len(history) == 2 and all(np.isfinite(history))
 
 
+def test_pour_cup_carries_its_water_and_pours_it():
+    """Pour's cup is a MuJoCo body on position actuators, two-way coupled: at rest it sags below its commanded
+    height by the weight of cup and water over the actuator stiffness (the water's weight reaches it only
+    through the fluid-rigid coupling) and tilts towards its heavy side; the scripted pour of
+    envs/examples/pictures.py then fills the target."""
+    sys.path.insert(0, str(ROOT / "envs" / "examples"))
+    try:
+        from pictures import scripted
+    finally:
+        sys.path.pop(0)
+    from sphere_envs.tasks import Pour
+
+    env = SPHereEnv("Pour", device=DEVICE)
+    env.reset(seed=0)
+    sim = env.task.sim
+    for _ in range(8):
+        _, _, _, _, info = env.step(np.zeros(3, np.float32))
+    assert info["in_cup"] == 1.0
+    water = sim.fluid_per_world * float(sim.model.particle_mass.numpy()[sim.fluid_local[0]])
+    sag = float(sim.body_pose[0, 1] - sim.body_state()[0, 1])
+    expected = (Pour.CUP_MASS + water) * 9.81 / Pour.STIFFNESS[0]
+    assert abs(sag - expected) < 0.1 * expected, (sag, expected)  # 2.57 mm against 2.55 mm
+    assert sim.body_state()[0, 2] < -0.003  # the water and the cup hang off the pivot on the -x side
+    env.reset(seed=0)
+    k, term, trunc = 0, False, False
+    while not (term or trunc):
+        _, _, term, trunc, info = env.step(scripted("Pour", k).astype(np.float32))
+        k += 1
+    assert term and info["is_success"], (k, info["fraction_in_target"], info["spilled"])
+    assert info["spilled"] < 0.1
+
+
 def test_cloth_holds_water():
     """Two-way fluid-cloth contact: the water dropped into ClothTransport's cloth stays in it (it would all
     fall through a cloth the fluid does not see) and the cloth sags under it."""
