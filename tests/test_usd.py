@@ -537,14 +537,16 @@ def test_rigid_bodies_need_wcsph_or_dfsph(tmp_path):
     for api in (UsdPhysics.RigidBodyAPI, UsdPhysics.CollisionAPI, UsdPhysics.MassAPI):
         api.Apply(crate.GetPrim())
     water = st.GetPrimAtPath("/World/Water")
-    attr(water, "newton:sph:method", Sdf.ValueTypeNames.Token, "pcisph")
+    attr(water, "newton:sph:method", Sdf.ValueTypeNames.Token, "dfsph")
+    st.GetRootLayer().Save()
+    assert load_usd(tmp_path / "r.usda", device="cpu").stepper.fluid_rigid is not None  # dfsph from the prim
+    with pytest.raises(UsdSchemaError, match=r"^/World/Water\.newton:sph:method: is 'pcisph' \(given by the caller"):
+        load_usd(tmp_path / "r.usda", device="cpu", method="pcisph")
+    water.GetAttribute("newton:sph:method").Set("pcisph")
     st.GetRootLayer().Save()
     with pytest.raises(UsdSchemaError, match=r"^/World/Water\.newton:sph:method: is 'pcisph' \(set on this prim\)"
                        r".*rigid bodies.*'wcsph' or 'dfsph'"):
         load_usd(tmp_path / "r.usda", device="cpu")
-    with pytest.raises(UsdSchemaError, match=r"^/World/Water\.newton:sph:method: is 'pcisph' \(given by the caller"):
-        load_usd(tmp_path / "r.usda", device="cpu", method="pcisph")
-    assert load_usd(tmp_path / "r.usda", device="cpu", method="dfsph").stepper.fluid_rigid is not None
     scene = load_usd(tmp_path / "r.usda", device="cpu", method="wcsph")
     assert scene.stepper.fluid_rigid is not None
 

@@ -879,7 +879,7 @@ def load_usd(
                                          spacing_for_count)
 
     # --- two-way rigid coupling is WCSPH/DFSPH-only (coupling/fluid_rigid.py): refuse other methods up front
-    coupled_method = config.method in ("wcsph", "dfsph")
+    coupled_method = config is not None and config.method in ("wcsph", "dfsph")
     if has_fluid and _stage_has_bodies(desc.stage) and (not coupled_method or config.boundary != "pressure"):
         key, value = ("method", config.method) if not coupled_method else ("boundary", config.boundary)
         where = desc.sph_settings_source.get(key) or (desc.fluids or desc.emitters)[0].path
