@@ -6,7 +6,7 @@ on the ``step`` (sequence) and ``sim_time`` (duration) timelines, episodes one a
 
 - ``world/fluid``: the active fluid particles (``Points3D``);
 - ``world/cloth``: the cloth (``Mesh3D``), if the task has one;
-- ``world/boxes/{name}``: static boxes (walls, target container) once, ``world/body/...`` the kinematic body's
+- ``world/boxes/{name}``: static boxes (walls, target container) once, ``world/body/...`` the actuated body's
   boxes under a ``Transform3D`` that follows its pose each step;
 - ``action/{k}``, ``reward``, ``return``, ``info/fraction_in_target``, ``info/spilled``, ``info/diverged``,
   ``episode`` (``Scalars``).
