@@ -517,7 +517,6 @@ class BatchedSim:
         self.state = model.state()
         if self.has_body:
             newton.eval_fk(model, self.state.joint_q, self.state.joint_qd, self.state)
-            self._joint_q0 = wp.clone(self.state.joint_q)
         self._q0 = wp.clone(self.state.particle_q)
         self._qd0 = wp.clone(self.state.particle_qd)
         self._flags0 = wp.clone(model.particle_flags)
