@@ -159,6 +159,8 @@ def test_bad_values_raise_naming_the_field():
     cloth = SolverClothXPBD(model)
     with pytest.raises(ValueError, match="iterations"):
         FluidClothCoupling(fluid, cloth, iterations=0)
+    with pytest.raises(ValueError, match="side_passes"):
+        FluidClothCoupling(fluid, cloth, side_passes=0)
     with pytest.raises(ValueError, match="SPHConfig.method"):
         FluidRigidCoupling(SolverSPH(model, SPHConfig(speed_of_sound=20.0, method="dfsph")))
     with pytest.raises(ValueError, match="substeps"):

@@ -13,11 +13,17 @@ cannot tunnel through. A contact is the XPBD constraint
 ``r_p`` the particle radius), solved with the inverse masses of the particle and the three vertices, so the
 fluid gives the cloth exactly the momentum it loses. Contacts are solved Jacobi-style over a few iterations;
 each contact's multiplier is divided by the largest number of contacts sharing its particle or one of its
-vertices, which keeps the momentum exchange exact while averaging; a last pass projects every particle still
-behind a triangle's plane (again moving both sides), averaged the same way over those contacts only. (It used
-to project each such contact in full: a cloth vertex 20 x lighter than the particles took nearly the whole
-correction of every contact it shared and their sum, so a vertex under several particles overshot by that
-many corrections and was thrown at up to 118 m/s; see docs/envs.md.) Velocities follow the position changes
+vertices, which keeps the momentum exchange exact while averaging. Then a few *side passes* make sure no
+particle is left on the wrong side: each projects only the contacts whose particle is behind the triangle's
+plane (or less than ``SIDE_MARGIN`` of its contact distance in front), to that small margin rather than to the
+full contact distance, again moving both sides and averaged over those contacts only. The target matters: a
+light cloth vertex between particles on both sides of the cloth, projected a full contact distance (thickness
+plus a particle radius) away from one, is thrown past the other; the next pass throws it back (measured in the
+Bunny scene: a vertex moved 2 to 4 cm per pass, back and forth, until a triangle was left swept over a
+particle, docs/coupling.md). Restoring the side only moves it by the penetration plus the margin, which keeps
+it between them.
+(The last pass once projected each contact in full, not averaged: a vertex under several particles got the sum
+of their corrections and was thrown at up to 118 m/s; see docs/envs.md.) Velocities follow the position changes
 (``dv = dx / dt``). Crossings are counted as a diagnostic by an independent continuous test: particle and
 triangle both moving linearly over the substep (the cloth from before its last step), a crossing is a change
 of side whose crossing point lies inside the triangle.
@@ -35,6 +41,10 @@ from ..sph.diagnostics import F_DT, diverged
 from ..sph.params import is_fluid
 
 BARY_EPS = wp.constant(1.0e-4)
+# the side passes leave a particle this fraction of its contact distance (thickness + r_p) in front of the
+# triangle: enough above float32 round-off that the next test still sees it on its side, small against the gap
+# between particles on the two sides of the cloth
+SIDE_MARGIN = wp.constant(0.1)
 
 
 @wp.kernel
@@ -183,8 +193,8 @@ def count_contacts(
     count: wp.array[float],
     final: int,
 ):
-    """First pass of a contact iteration: how many contacts each cloth vertex takes part in (with ``final``:
-    only the contacts whose particle is still behind the triangle's plane)."""
+    """First pass of a contact iteration: how many contacts each cloth vertex takes part in (with ``final``, a
+    side pass: only the contacts whose particle is behind the triangle's plane or within the side margin)."""
     i = wp.tid()
     if not is_fluid(flags, rest_density, i) or diverged(status):
         return
@@ -198,7 +208,7 @@ def count_contacts(
         if particle_world[f[0]] != particle_world[i]:
             continue
         hit, C, ns, bc = swept_contact(xo, xn, x[f[0]], x[f[1]], x[f[2]], x_ref[f[0]], x_ref[f[1]], x_ref[f[2]], band)
-        if hit and (final == 0 or C + band < 0.0):
+        if hit and (final == 0 or C + band < SIDE_MARGIN * band):
             wp.atomic_add(count, f[0], 1.0)
             wp.atomic_add(count, f[1], 1.0)
             wp.atomic_add(count, f[2], 1.0)
@@ -230,10 +240,11 @@ def solve_contacts(
 ):
     """Second pass: project this particle's contacts (Jacobi; vertex corrections gathered in ``cloth_delta``).
 
-    With ``final`` only contacts whose particle is still behind the triangle's plane are projected, each
-    divided by the largest count of such contacts at its particle or vertices (``count_contacts`` with
-    ``final``), so a light vertex shared by several of them is not moved by the sum of full corrections;
-    momentum stays exact."""
+    With ``final`` (a side pass) only contacts whose particle is behind the triangle's plane or less than
+    ``SIDE_MARGIN`` of its contact distance in front are projected, to that margin (not to the full contact
+    distance), each divided by the largest count of such contacts at its particle or vertices
+    (``count_contacts`` with ``final``), so a light vertex shared by several of them is not moved by the sum
+    of their corrections; momentum stays exact."""
     i = wp.tid()
     if not is_fluid(flags, rest_density, i) or diverged(status):
         return
@@ -249,7 +260,7 @@ def solve_contacts(
         if particle_world[f[0]] != particle_world[i]:
             continue
         hit, C, ns, bc = swept_contact(xo, xn, x[f[0]], x[f[1]], x[f[2]], x_ref[f[0]], x_ref[f[1]], x_ref[f[2]], band)
-        if hit and (final == 0 or C + band < 0.0):
+        if hit and (final == 0 or C + band < SIDE_MARGIN * band):
             own += 1.0
     if own == 0.0:
         return
@@ -263,8 +274,10 @@ def solve_contacts(
         hit, C, ns, bc = swept_contact(xo, xn, x[f[0]], x[f[1]], x[f[2]], x_ref[f[0]], x_ref[f[1]], x_ref[f[2]], band)
         if not hit:
             continue
-        if final != 0 and C + band >= 0.0:
-            continue
+        if final != 0:  # a side pass: restore the side, to the margin only
+            if C + band >= SIDE_MARGIN * band:
+                continue
+            C = C + band - SIDE_MARGIN * band
         w0 = cloth_inv_mass[f[0]]
         w1 = cloth_inv_mass[f[1]]
         w2 = cloth_inv_mass[f[2]]
@@ -351,12 +364,15 @@ class FluidClothCoupling:
         cloth: The cloth solver; its ``config.thickness`` plus each fluid particle's radius is the contact
             distance.
         iterations: Jacobi contact iterations per fluid substep (>= 1).
+        side_passes: Side passes after them (>= 1): each restores the side of every particle behind a
+            triangle's plane, to a small margin (``SIDE_MARGIN``).
         count_crossings: Run the crossing diagnostic (one extra kernel per contact pass).
     """
 
-    def __init__(self, fluid, cloth, iterations: int = 3, count_crossings: bool = True):
-        if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
-            raise ValueError(f"iterations must be a positive integer; got {iterations!r}")
+    def __init__(self, fluid, cloth, iterations: int = 3, side_passes: int = 3, count_crossings: bool = True):
+        for name, value in (("iterations", iterations), ("side_passes", side_passes)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be a positive integer; got {value!r}")
         if fluid.config.neighbor_search != "hashgrid":
             raise ValueError("SPHConfig.neighbor_search must be 'hashgrid' for coupling (particle order is shared)")
         if fluid.model is not cloth.model:
@@ -365,6 +381,7 @@ class FluidClothCoupling:
         self.cloth = cloth
         self.model = model = fluid.model
         self.iterations = iterations
+        self.side_passes = side_passes
         self.count_crossings = count_crossings
         device = model.device
         n = max(model.particle_count, 1)
@@ -420,7 +437,7 @@ class FluidClothCoupling:
     def _resolve(self, x: wp.array, v: wp.array, flags: wp.array, rest_density: wp.array, world: wp.array,
                  dt: float) -> None:
         """Contact iterations for the motion from (``x_old``, cloth at ``x_before_cloth``) to now over ``dt``
-        (0: the fluid's substep, read on the device), then the crossing count."""
+        (0: the fluid's substep, read on the device), then the side passes, then the crossing count."""
         model = self.model
         device = model.device
         n = model.particle_count
@@ -430,8 +447,8 @@ class FluidClothCoupling:
         self._build_grid(x)
         common = [self.grid.id, self.query_radius, cloth.triangles, th, flags, rest_density, model.particle_radius,
                   world]
-        for k in range(self.iterations + 1):
-            final = 1 if k == self.iterations else 0
+        for k in range(self.iterations + self.side_passes):
+            final = 1 if k >= self.iterations else 0
             wp.launch(count_contacts, dim=n,
                       inputs=[*common, solver.status, self.x_old, self.x_before_cloth, x, self.count, final],
                       device=device)
