@@ -550,7 +550,7 @@ def test_rigid_bodies_need_wcsph(tmp_path):
 
 @pytest.mark.parametrize("name", ["waterfall", "bunny", "float"])
 def test_coupled_seed_assets(name):
-    """The coupled seed scenes are USD assets that pass the checker (waterfall and float build the named scenes)."""
+    """The coupled seed scenes are USD assets that pass the checker; the named scenes are built from them."""
     assert check_usd(ASSET_DIR / f"{name}.usda") == []
     desc = read_stage(ASSET_DIR / f"{name}.usda")
     assert [len(desc.fluids), len(desc.emitters), len(desc.cloths)] == {
@@ -579,16 +579,21 @@ def test_bunny_asset_runs_from_the_cli_and_records(tmp_path, capsys):
     assert bunny and bunny.IsA(UsdGeom.Mesh) and bunny.HasAPI(UsdPhysics.CollisionAPI)
 
 
-def test_bunny_asset_is_the_bunny_scene():
-    """bunny.usda at 600 particles builds the named Python scene's model: the same particles, masses, cloak
-    triangles and rest poses, pins and emitter (only the bunny mesh's vertex order differs; docs/usd.md)."""
+def test_bunny_scene_is_the_asset():
+    """The named scene ``bunny`` is bunny.usda: the same model and settings (before it was loaded from the asset,
+    the Python builder it replaced was checked here to build this model bit for bit at 600 particles but for the
+    bunny mesh's vertex order), with the seed's numbers: cloak pinned at 80% of the 0.3 m bunny, a 1 m/s jet
+    from 0.55 m, speed of sound 10 x the jet's largest speed."""
     a = load_usd("bunny.usda", particles=600, method="dfsph", device="cpu")
     b = make_scene("bunny", particles=600, device="cpu")
     for name in ("particle_q", "particle_mass", "particle_radius", "particle_flags", "tri_indices", "tri_poses",
-                 "edge_indices"):
+                 "edge_indices", "shape_type", "shape_transform", "shape_scale"):
         assert np.array_equal(getattr(a.model, name).numpy(), getattr(b.model, name).numpy()), name
     (ea,), (eb,) = a.stepper.emitters, b.stepper.emitters
-    assert (ea.first, ea.layers, ea.layer_size) == (eb.first, eb.layers, eb.layer_size)
-    assert ea.layer_dt == pytest.approx(eb.layer_dt, rel=1e-14)  # the spacings differ in the last bit (float64)
-    assert np.allclose(ea.origin, eb.origin, atol=1e-12) and np.allclose(ea.velocity, eb.velocity)
-    assert a.fluid.config.speed_of_sound == b.fluid.config.speed_of_sound and a.cloth.config == b.cloth.config
+    assert (ea.first, ea.layers, ea.layer_size, ea.layer_dt) == (eb.first, eb.layers, eb.layer_size, eb.layer_dt)
+    assert np.array_equal(ea.origin, eb.origin) and np.array_equal(ea.velocity, eb.velocity)
+    assert a.fluid.config == b.fluid.config and a.cloth.config == b.cloth.config
+    assert b.fluid.config.method == "dfsph"
+    assert b.info["cloak_top"] == pytest.approx(0.8 * 0.3, abs=1e-6)
+    assert np.allclose(eb.velocity, (0.0, 0.0, -1.0)) and eb.origin[2] == pytest.approx(0.55, abs=1e-9)
+    assert b.fluid.config.speed_of_sound == pytest.approx(10.0 * np.sqrt(1.0 + 2.0 * 9.81 * 0.55), rel=1e-12)
