@@ -4,7 +4,8 @@ into docs/accuracy.{json,csv}, the package's copy of the front, and the Pareto p
 
     python benchmarks/merge_accuracy.py path/to/accuracy.json [more.json ...]
 
-Runs of a card already in docs/ are replaced by the merged file's runs of that card.
+Runs of a card and case already in docs/ are replaced by the merged file's runs of that card and case (so a
+re-run of one case keeps the other case's runs).
 """
 
 from __future__ import annotations
@@ -27,8 +28,8 @@ def main(paths: list[str]) -> int:
     records = json.loads(path.read_text()) if path.exists() else []
     for p in paths:
         new = json.loads(Path(p).read_text())
-        cards = {r["card"] for r in new}
-        records = [r for r in records if r["card"] not in cards] + new
+        keys = {(r["card"], r["case"]) for r in new}
+        records = [r for r in records if (r["card"], r["case"]) not in keys] + new
     mark_pareto(records)
     fields = [*CSV_FIELDS, "command"]
     report.write_json(path, records)
