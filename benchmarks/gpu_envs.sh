@@ -2,7 +2,12 @@
 # GPU machine (after .gpu/b/install.sh): env-steps/s of each SPHere task against the number of worlds, one
 # process per task so a slow task cannot take the others' time. CSVs go to $OUT (copy into docs/).
 # Pour's cup is stepped by MuJoCo-Warp: its wheels (mujoco is 27 MB, too much for bundle b) travel as a third
-# bundle, copied to /opt/sphere-gpu/extra by an earlier call, and are installed here.
+# bundle, copied to /opt/sphere-gpu/extra by an earlier call, and are installed here. Making it (CPU machine):
+#   python -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp \
+#     --platform manylinux_2_28_x86_64 --platform manylinux2014_x86_64 -d .gpu/c \
+#     mujoco==3.17.0 mujoco-warp==3.17.0 absl-py etils cloudpickle farama-notifications glfw
+# GPU calls: carry .gpu/a `bash .gpu/a/stage.sh`; carry .gpu/c `mkdir -p /opt/sphere-gpu/extra &&
+# cp .gpu/c/*.whl /opt/sphere-gpu/extra/`; carry .gpu/b `source .gpu/b/install.sh && bash benchmarks/gpu_envs.sh`.
 set -u
 OUT=${OUT:-/tmp/out}
 if ls /opt/sphere-gpu/extra/*.whl >/dev/null 2>&1 && ! python3 -c "import mujoco_warp" 2>/dev/null; then
