@@ -26,8 +26,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import os
-import platform
 import sys
 import threading
 import time
@@ -36,27 +34,17 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_envs import timed_rollout  # noqa: E402  (the same timed random rollout as the one-device benchmark)
+from bench_envs import device_name, timed_rollout  # noqa: E402  (the one-device benchmark's pieces)
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 
 def device_label(device) -> str:
+    """``bench_envs.device_name`` with the device's alias (``cuda:1 NVIDIA H100 ...``, ``CPU ...``)."""
     import warp as wp
 
     d = wp.get_device(device)
-    if d.is_cuda:
-        return f"{d.alias} {d.name}"
-    model = platform.processor() or "CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    return f"CPU {model} ({cores} cores)"
+    return f"{d.alias} {device_name(device)}" if d.is_cuda else f"CPU {device_name(device)}"
 
 
 def available(devices: list[str]) -> list[str]:

@@ -23,8 +23,8 @@ the single-device env's, world for world:
 
 With the same seed, actions and total worlds it gives the single-device env's results: exactly for the
 kinematics (handles, episode clocks) and, since each block's pressure solver stops on its own fluid
-particles' mean density error, the fluid and Pour's cup (which the water pushes) to that solver's tolerance (bit for bit when the solver runs a fixed
-iteration count; tested on the CPU with ``devices=["cpu", "cpu"]``).
+particles' mean density error, the fluid and Pour's cup (which the water pushes) to that solver's tolerance
+(bit for bit when the solver runs a fixed iteration count; tested on the CPU with ``devices=["cpu", "cpu"]``).
 
 Zero-copy: observations are gathered on the host, because the tasks compute them on the host (``measure``
 reads the gathered particle positions back). A learner on the GPU that wants particle data without a host

@@ -47,6 +47,7 @@ from sphere_newton.cloth import ClothConfig, SolverClothXPBD
 
 from sphere_newton.coupling.fluid_cloth import FluidClothCoupling
 from sphere_newton.coupling.fluid_rigid import FluidRigidCoupling
+from sphere_newton.coupling.stepper import step_rigid
 from sphere_newton.scene.bodies import make_rigid_solver
 
 ACTIVE = int(newton.ParticleFlags.ACTIVE)
@@ -633,10 +634,7 @@ class BatchedSim:
             if self.rigid is not None:  # the body after the fluid, with the fluid's wrench (SceneStepper's order)
                 state.body_f.zero_()
                 self.rigid_coupling.apply(state, h)
-                out = self._rigid_out
-                self.rigid.step(state, out, self.control, None, h)
-                for name in ("body_q", "body_qd", "joint_q", "joint_qd"):
-                    wp.copy(getattr(state, name), getattr(out, name))
+                step_rigid(self.rigid, state, self._rigid_out, self.control, h)
             wp.launch(advance_clock, dim=self.num_worlds, inputs=[h, self.world_time], device=dev)
 
     def _snapshot(self):

@@ -36,7 +36,6 @@ def accumulate_body_reaction(
     params: FluidParams,
     colliders: Colliders,
     body_q: wp.array[wp.transform],
-    body_com: wp.array[wp.vec3],
     x: wp.array[wp.vec3],
     mass: wp.array[float],
     flags: wp.array[wp.int32],
@@ -80,7 +79,7 @@ def accumulate_body_reaction(
             continue
         a = -kappa * rho0 * gv + wall_support_accel(p, rho, rho0, sup, g, params.h)
         f = -mi * a  # force of particle i on the body
-        com = wp.transform_point(body_q[b], body_com[b])
+        com = wp.transform_point(body_q[b], colliders.body_com[b])
         arm = (xi - d * n) - com
         wp.atomic_add(impulse, b, wp.spatial_vector(f * dt, wp.cross(arm, f) * dt))
 
@@ -127,7 +126,7 @@ class FluidRigidCoupling:
     def before_advance(self, solver, view, body_q: wp.array) -> None:
         wp.launch(
             accumulate_body_reaction, dim=self.model.particle_count,
-            inputs=[solver.params, solver.colliders, body_q, self.model.body_com, view.x, view.mass, view.flags,
+            inputs=[solver.params, solver.colliders, body_q, view.x, view.mass, view.flags,
                     view.world, view.rest_density, view.density, view.pressure, view.kappa_divergence,
                     view.kappa_density, self.model.gravity, solver.status,
                     solver.stats, self.impulse],

@@ -17,6 +17,17 @@ from .fluid_cloth import FluidClothCoupling
 from .fluid_rigid import FluidRigidCoupling
 
 
+def step_rigid(solver, state: newton.State, scratch: newton.State, control: newton.Control, dt: float) -> None:
+    """One rigid-solver step on a scene's single state: Newton's solvers step ``state`` into another state, so
+    ``solver`` writes ``scratch`` and the bodies (and joints, if any) are copied back into ``state``."""
+    solver.step(state, scratch, control, None, dt)
+    wp.copy(state.body_q, scratch.body_q)
+    wp.copy(state.body_qd, scratch.body_qd)
+    if state.joint_q is not None and scratch.joint_q is not None and len(state.joint_q):
+        wp.copy(state.joint_q, scratch.joint_q)
+        wp.copy(state.joint_qd, scratch.joint_qd)
+
+
 class SceneStepper:
     """Runs the solvers a scene has, in place on one :class:`newton.State`.
 
@@ -127,13 +138,7 @@ class SceneStepper:
             out = self._rigid_out
             parts = max(1, math.ceil(self.rigid_substeps / self.substeps))
             for _ in range(parts):
-                self.rigid.step(state, out, self.control, None, dt / parts)
-                # the rigid solver writes bodies only: copy them back into the scene's one state
-                wp.copy(state.body_q, out.body_q)
-                wp.copy(state.body_qd, out.body_qd)
-                if state.joint_q is not None and out.joint_q is not None and len(state.joint_q):
-                    wp.copy(state.joint_q, out.joint_q)
-                    wp.copy(state.joint_qd, out.joint_qd)
+                step_rigid(self.rigid, state, out, self.control, dt / parts)
         self.time += dt
 
     def _simulate(self) -> None:

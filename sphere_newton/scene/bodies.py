@@ -48,3 +48,4 @@ def make_rigid_solver(model: newton.Model, **kwargs):
 
     kwargs.setdefault("use_mujoco_cpu", not model.device.is_cuda)
     return SolverMuJoCo(model, **kwargs)
+

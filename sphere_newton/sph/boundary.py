@@ -59,6 +59,8 @@ class Colliders:
     wall_moment: wp.array[wp.vec2]  # kernels.wall_moment_table
     wall_viscosity: wp.array[wp.vec3]  # sph:wall_viscosity: Monaghan alpha of the wall (per local axis for a box)
     viscous: int  # 1 if any wall has viscosity
+    body_com: wp.array[wp.vec3]  # model.body_com (length 1 without bodies)
+    moving: int  # 1 if any collider is attached to a body
 
 
 @wp.func
@@ -228,19 +230,34 @@ def collider_terms(
 
 
 @wp.func
+def body_point_velocity(
+    c: Colliders, body_q: wp.array[wp.transform], body_qd: wp.array[wp.spatial_vector], b: int, x: wp.vec3
+) -> wp.vec3:
+    """Velocity of body ``b``'s material point at x (``body_qd``: Newton's COM twist, world frame)."""
+    twist = body_qd[b]
+    com = wp.transform_point(body_q[b], c.body_com[b])
+    return wp.spatial_top(twist) + wp.cross(wp.spatial_bottom(twist), x - com)
+
+
+@wp.func
 def sample_colliders(
-    c: Colliders, body_q: wp.array[wp.transform], x: wp.vec3, world: int, h: float, g: wp.vec3
-) -> tuple[float, wp.vec3, float, wp.vec3, wp.vec3]:
+    c: Colliders, body_q: wp.array[wp.transform], body_qd: wp.array[wp.spatial_vector], x: wp.vec3, world: int,
+    h: float, g: wp.vec3,
+) -> tuple[float, wp.vec3, float, wp.vec3, wp.vec3, int, float]:
     """Boundary terms at point x of a particle in ``world`` under gravity ``g``.
 
     Returns (gamma sum, gradient of the gamma sum [1/m], smallest distance d_min [m], wall normal at d_min
-    pointing into the fluid, wall support ``sum M_wall g`` [m/s^2]).
+    pointing into the fluid, wall support ``sum M_wall g`` [m/s^2], the collider at d_min (-1: none), and the
+    moving walls' flux ``sum_k grad gamma_k . v_k(x)`` [1/s] over body-attached colliders, ``v_k`` the body's
+    velocity at x).
     """
     gamma = float(0.0)
     grad = wp.vec3(0.0)
     d_min = float(FAR)
     n_min = wp.vec3(0.0, 0.0, 1.0)
     support = wp.vec3(0.0)
+    k_min = int(-1)
+    flux = float(0.0)
     for k in range(c.count):
         w = c.world[k]
         if w >= 0 and w != world:
@@ -252,60 +269,11 @@ def sample_colliders(
         if d < d_min:
             d_min = d
             n_min = n
-    return gamma, grad, d_min, n_min, support
-
-
-@wp.func
-def nearest_wall(
-    c: Colliders, body_q: wp.array[wp.transform], x: wp.vec3, world: int, h: float
-) -> tuple[float, wp.vec3, int]:
-    """The nearest collider of ``world`` to point x: its distance, its normal (into the fluid) and its index."""
-    d_min = float(FAR)
-    n_min = wp.vec3(0.0, 0.0, 1.0)
-    k_min = int(-1)
-    for k in range(c.count):
-        w = c.world[k]
-        if w >= 0 and w != world:
-            continue
-        gs, gv, d, n, sup = collider_terms(c, k, body_q, x, h, wp.vec3(0.0))
-        if d < d_min:
-            d_min = d
-            n_min = n
             k_min = k
-    return d_min, n_min, k_min
-
-
-@wp.func
-def body_point_velocity(
-    body_q: wp.array[wp.transform], body_qd: wp.array[wp.spatial_vector], body_com: wp.array[wp.vec3], b: int,
-    x: wp.vec3,
-) -> wp.vec3:
-    """Velocity of body ``b``'s material point at x (``body_qd``: Newton's COM twist, world frame)."""
-    twist = body_qd[b]
-    com = wp.transform_point(body_q[b], body_com[b])
-    return wp.spatial_top(twist) + wp.cross(wp.spatial_bottom(twist), x - com)
-
-
-@wp.func
-def wall_velocity_flux(
-    c: Colliders, body_q: wp.array[wp.transform], body_qd: wp.array[wp.spatial_vector], body_com: wp.array[wp.vec3],
-    x: wp.vec3, world: int, h: float, g: wp.vec3,
-) -> float:
-    """``sum_k grad gamma_k . v_k(x)`` over the body-attached colliders of ``world``: how fast moving walls
-    sweep wall volume past point x (``v_k``: the body's velocity at x; ``body_qd`` is Newton's COM twist)."""
-    flux = float(0.0)
-    for k in range(c.count):
         b = c.body[k]
-        if b < 0:
-            continue
-        w = c.world[k]
-        if w >= 0 and w != world:
-            continue
-        gs, gv, d, n, sup = collider_terms(c, k, body_q, x, h, g)
-        if gs <= 0.0:
-            continue
-        flux += wp.dot(gv, body_point_velocity(body_q, body_qd, body_com, b, x))
-    return flux
+        if b >= 0 and gs > 0.0:
+            flux += wp.dot(gv, body_point_velocity(c, body_q, body_qd, b, x))
+    return gamma, grad, d_min, n_min, support, k_min, flux
 
 
 @wp.func
@@ -442,6 +410,8 @@ def build_colliders(model: newton.Model, kernel: str, support_ratio: float = 2.0
                              "planes only")
     c.wall_viscosity = wp.array(visc.astype(np.float32), dtype=wp.vec3, device=device)
     c.viscous = int(np.any(visc > 0.0))
+    c.body_com = model.body_com if model.body_count else wp.zeros(1, dtype=wp.vec3, device=device)
+    c.moving = int(bool(np.any(body >= 0)))
     return c
 
 

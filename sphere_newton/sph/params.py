@@ -56,7 +56,6 @@ class FluidParams:
     df_div_tolerance: float
     df_div_min_iter: int
     df_div_max_iter: int
-    moving_walls: int  # 1 if a collider is attached to a body (DFSPH adds the walls' velocity to its rates)
     iteration_target: int  # PCISPH/DFSPH: iterations per substep above which the substep shrinks (0: off)
     grid_shift: wp.vec3  # pitch of the lattice that keeps worlds apart in the neighbour grid (neighbors.py)
     grid_lattice: int  # worlds per lattice axis

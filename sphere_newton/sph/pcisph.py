@@ -73,6 +73,7 @@ def pcisph_correct_pressure(
     params: FluidParams,
     colliders: Colliders,
     body_q: wp.array[wp.transform],
+    body_qd: wp.array[wp.spatial_vector],
     grid: wp.uint64,
     cells: CellGrid,
     order: wp.array[wp.int32],
@@ -121,7 +122,8 @@ def pcisph_correct_pressure(
             rho += mass[j] * kernel_w(wp.sqrt(r2), params.h, params.kernel)
     rho0 = rest_density[i]
     if params.boundary == BOUNDARY_PRESSURE:
-        gamma, grad, d_min, n_min, sup = sample_colliders(colliders, body_q, xi, w, params.h, wp.vec3(0.0))
+        gamma, grad, d_min, n_min, sup, k_min, flux = sample_colliders(colliders, body_q, body_qd, xi, w, params.h,
+                                                                       wp.vec3(0.0))
         rho += rho0 * gamma
     dt = stats[F_DT]
     m = mass[i]
@@ -218,7 +220,8 @@ class PCISPHPressure:
                       device=model.device)
             wp.launch(
                 pcisph_correct_pressure, dim=n,
-                inputs=[s.params, s.colliders, body_q, s.neighbors.grid_id, s.neighbors.cells, s.neighbors.order, x,
+                inputs=[s.params, s.colliders, body_q, s._body_qd, s.neighbors.grid_id, s.neighbors.cells,
+                        s.neighbors.order, x,
                         self.x_pred, mass, flags, world, rest_density,
                         s.wall_grad, s.stats, pressure],
                 device=model.device,

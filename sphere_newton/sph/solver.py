@@ -13,15 +13,7 @@ import newton
 from newton.solvers import SolverBase
 from newton.solvers.experimental.coupled import CouplingInterface
 
-from .boundary import (
-    Colliders,
-    body_point_velocity,
-    build_colliders,
-    nearest_wall,
-    sample_colliders,
-    wall_velocity_flux,
-    wall_viscosity_accel,
-)
+from .boundary import Colliders, body_point_velocity, build_colliders, sample_colliders, wall_viscosity_accel
 from .config import SPHConfig
 from .diagnostics import (
     F_AMAX,
@@ -233,7 +225,6 @@ def compute_density(
     neighbors: wp.array[wp.int32],
     neighbor_count: wp.array[wp.int32],
     body_qd: wp.array[wp.spatial_vector],
-    body_com: wp.array[wp.vec3],
     wall_flux: wp.array[float],
 ):
     """Density (fluid sum plus the wall integral), the wall terms, the Tait pressure (WCSPH), the DFSPH
@@ -298,13 +289,13 @@ def compute_density(
     grad = wp.vec3(0.0)
     support = wp.vec3(0.0)
     if params.boundary == BOUNDARY_PRESSURE:
-        gamma, gv, d_min, n_min, sup = sample_colliders(colliders, body_q, xi, w, params.h, gravity[wp.max(w, 0)])
+        gamma, gv, d_min, n_min, sup, k_min, flux = sample_colliders(colliders, body_q, body_qd, xi, w, params.h,
+                                                                     gravity[wp.max(w, 0)])
         rho += rho0 * gamma
         grad = gv
         support = sup
-        if dfsph and params.moving_walls != 0:
-            wall_flux[i] = wall_velocity_flux(colliders, body_q, body_qd, body_com, xi, w, params.h,
-                                              gravity[wp.max(w, 0)])
+        if dfsph:
+            wall_flux[i] = flux
     density[i] = rho
     wall_grad[i] = grad
     wall_support[i] = support
@@ -446,7 +437,6 @@ def advance_position(
     v: wp.array[wp.vec3],
     mass: wp.array[float],
     body_qd: wp.array[wp.spatial_vector],
-    body_com: wp.array[wp.vec3],
     wall_impulse: wp.array[wp.spatial_vector],
 ):
     """Update velocities (``v + dt a``, or the XSPH-smoothed ones) and positions, keep particles out of
@@ -473,7 +463,8 @@ def advance_position(
     if speed > params.max_speed:
         flag_divergence(status, stats, S_SPEED, speed)
         return
-    d_min, n, k_min = nearest_wall(colliders, body_q, xi, world[i], params.h)
+    gamma, grad, d_min, n, sup, k_min, flux = sample_colliders(colliders, body_q, body_qd, xi, world[i], params.h,
+                                                               wp.vec3(0.0))
     r = 0.25 * params.spacing
     if params.boundary == BOUNDARY_SIMPLE:
         r = 0.5 * params.spacing
@@ -484,7 +475,7 @@ def advance_position(
         if k_min >= 0:
             b = colliders.body[k_min]
         if b >= 0:
-            vw = body_point_velocity(body_q, body_qd, body_com, b, xi)
+            vw = body_point_velocity(colliders, body_q, body_qd, b, xi)
         vrel = vi - vw
         vn = wp.dot(vrel, n)
         if vn < 0.0:
@@ -496,7 +487,7 @@ def advance_position(
                 vi = vi - vn * n
             if b >= 0:
                 f = mass[i] * (v_before - vi)  # the impulse the particle gives the body
-                com = wp.transform_point(body_q[b], body_com[b])
+                com = wp.transform_point(body_q[b], colliders.body_com[b])
                 wp.atomic_add(wall_impulse, b, wp.spatial_vector(f, wp.cross(xi - com, f)))
     x[i] = xi
     v[i] = vi
@@ -670,7 +661,6 @@ class SolverSPH(SolverBase, CouplingInterface):
         p.df_div_min_iter = config.dfsph_divergence_min_iterations
         p.df_div_max_iter = config.dfsph_divergence_max_iterations
         p.iteration_target = config.iteration_target
-        p.moving_walls = int(self.colliders.count > 0 and bool(np.any(self.colliders.body.numpy() >= 0)))
         # each world at its own place in the neighbour grid: a lattice of pitch domain (or particle) extent
         if self.domain is not None:
             extent = np.subtract(self.domain[1], self.domain[0])
@@ -705,8 +695,7 @@ class SolverSPH(SolverBase, CouplingInterface):
         self.wall_support = wp.zeros(m, dtype=wp.vec3, device=device)
         self._no_bodies = wp.zeros(1, dtype=wp.transform, device=device)  # no allocation inside a step
         self._no_body_qd = wp.zeros(1, dtype=wp.spatial_vector, device=device)
-        self._body_qd = self._no_body_qd  # the stepped state's body twists (DFSPH's moving walls), see step()
-        self._body_com = model.body_com if model.body_count else wp.zeros(1, dtype=wp.vec3, device=device)
+        self._body_qd = self._no_body_qd  # the stepped state's body twists (moving walls, wall contact), see step()
         # DFSPH: sum_k grad gamma_k . v_wall over body-attached colliders (zero if there are none)
         self.wall_flux = wp.zeros(m, dtype=float, device=device)
         # momentum the wall contact of advance_position took out of particles on each body (summed until a
@@ -834,7 +823,7 @@ class SolverSPH(SolverBase, CouplingInterface):
             inputs=[p, c, body_q, grid, self.neighbors.cells, self.neighbors.order, x, mass, flags, world, rest_density,
                     self.status, self.stats, density,
                     pressure, self.wall_grad, model.gravity, self.wall_support, self.dfsph_factor, self.neighbor_list,
-                    self.neighbor_count, self._body_qd, self._body_com, self.wall_flux],
+                    self.neighbor_count, self._body_qd, self.wall_flux],
             device=device,
         )
         if self.dfsph is not None:
@@ -874,7 +863,7 @@ class SolverSPH(SolverBase, CouplingInterface):
         wp.launch(
             advance_position, dim=n,
             inputs=[p, c, body_q, rest_density, world, self.accel, accel_p, v_smoothed, use_smoothed,
-                    self.status, self.stats, flags, x, v, mass, self._body_qd, self._body_com, self.wall_impulse],
+                    self.status, self.stats, flags, x, v, mass, self._body_qd, self.wall_impulse],
             device=device,
         )
         for hook in self.substep_hooks:
@@ -915,7 +904,7 @@ class SolverSPH(SolverBase, CouplingInterface):
         wp.launch(
             advance_position, dim=n,
             inputs=[p, self.colliders, body_q, rest_density, world, self.accel, self.accel_p, v_final, 1,
-                    self.status, self.stats, flags, x, v, mass, self._body_qd, self._body_com, self.wall_impulse],
+                    self.status, self.stats, flags, x, v, mass, self._body_qd, self.wall_impulse],
             device=device,
         )
         for hook in self.substep_hooks:
