@@ -12,7 +12,7 @@ import warp as wp
 
 import newton
 
-from ..sph.diagnostics import F_DT_CFL, SimulationDivergedError
+from ..sph.diagnostics import SimulationDivergedError
 from .fluid_cloth import FluidClothCoupling
 from .fluid_rigid import FluidRigidCoupling
 
@@ -93,7 +93,7 @@ class SceneStepper:
                     raise ValueError("capture cannot be used with fluid-cloth coupling (lock-step on the host)")
                 self.fluid_cloth = FluidClothCoupling(fluid, cloth, iterations=contact_iterations)
                 fluid.substep_hooks.append(self.fluid_cloth)
-                self._dt_cfl = float(fluid.stats.numpy()[F_DT_CFL])
+                self._dt_cfl = fluid.cfl_dt()
             if rigid is not None and model.body_count:
                 self.fluid_rigid = FluidRigidCoupling(fluid, model)
                 fluid.substep_hooks.append(self.fluid_rigid)
@@ -156,7 +156,7 @@ class SceneStepper:
                     h = remaining
                 self._coupled_step(h)
                 remaining -= h
-                self._dt_cfl = float(self.fluid.stats.numpy()[F_DT_CFL])
+                self._dt_cfl = self.fluid.cfl_dt()
 
     def _capture(self) -> None:
         t = self.time

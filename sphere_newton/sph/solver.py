@@ -960,6 +960,10 @@ class SolverSPH(SolverBase, CouplingInterface):
             "fluid_particles": int(count),
         }
 
+    def cfl_dt(self) -> float:
+        """The CFL bound of the last substep [s] (host read; a coupling's lock-step piece length)."""
+        return float(self.stats.numpy()[F_DT_CFL])
+
     @property
     def particles_lost(self) -> int:
         """Fluid particles that left the domain so far (deactivated, never silently dropped)."""
