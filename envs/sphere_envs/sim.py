@@ -337,7 +337,8 @@ class WorldBuilder:
         mass = particle_mass(s, density)
         b.add_particles(pos=parked, vel=[tuple(vel)] * n, mass=[mass] * n, radius=[0.5 * s] * n, flags=[0] * n,
                         custom_attributes={"sph:rest_density": [float(density)] * n,
-                                           "sph:support_radius": [2.0 * s] * n})
+                                           "sph:support_radius": [2.0 * s] * n,
+                                           "sph:spacing": [float(s)] * n})
         ids = np.arange(first, first + n)
         self.fluid.extend(ids.tolist())
         self.emitter = Emitter(ids, t_emit, origin_e, tuple(float(a) for a in vel))

@@ -235,7 +235,8 @@ def add_emitter(
     builder.add_particles(
         pos=parked, vel=[tuple(vel)] * n, mass=[mass] * n, radius=[0.5 * spacing] * n, flags=[0] * n,
         custom_attributes={"sph:rest_density": [float(density)] * n,
-                           "sph:support_radius": [support_ratio * spacing] * n},
+                           "sph:support_radius": [support_ratio * spacing] * n,
+                           "sph:spacing": [float(spacing)] * n},
     )
     return Emitter(first, layers, len(offsets), tuple(float(a) for a in o), tuple(float(a) for a in vel),
                    float(spacing), float(start), offsets, interval=interval)

@@ -109,7 +109,8 @@ def add_fluid_particles(
         radius=[float(r) for r in rad],
         flags=[int(newton.ParticleFlags.ACTIVE)] * n,
         custom_attributes={"sph:rest_density": [float(density)] * n,
-                           "sph:support_radius": [support_ratio * spacing] * n},
+                           "sph:support_radius": [support_ratio * spacing] * n,
+                           "sph:spacing": [float(spacing)] * n},
     )
     return range(start, start + n)
 

@@ -590,12 +590,20 @@ class SolverSPH(SolverBase, CouplingInterface):
             if h <= 0.0:
                 raise ValueError("SPHConfig.support_radius is None and the model's sph:support_radius is not set")
         self.support_radius = h
-        # the lattice spacing from the mass the builders calibrate (m ~ rho0 l^3), as a ratio h / l rounded to
-        # a quarter: 2 for the usual support, 4 for SPHERIC's published neighbour count
-        mass = model.particle_mass.numpy()[fluid]
-        spacing_est = float(np.cbrt(np.median(mass / rest[fluid])))
-        self.support_ratio = min(max(round(4.0 * h / spacing_est) / 4.0, 1.5), 6.0)
+        # the lattice spacing the builders store (sph:spacing); the support ratio h / l follows from it
+        spacing_all = getattr(sph, "spacing", None)
+        spacing = spacing_all.numpy()[fluid] if spacing_all is not None else np.zeros(0)
+        if len(spacing) == 0 or not np.all(spacing > 0.0):
+            raise ValueError(
+                "model's fluid particles have no 'sph:spacing' (the lattice spacing they were built at); build "
+                "them with sphere_newton.scene.add_fluid_block / add_fluid_particles or set sph:spacing yourself"
+            )
+        # float32 storage: the ratio to 4 decimals, and the spacing from it (h = 2 l stays exact)
+        self.support_ratio = round(h / float(np.median(spacing)), 4)
         self.spacing = h / self.support_ratio
+        if not 1.0 <= self.support_ratio <= 6.0:
+            raise ValueError(f"support radius / spacing must be in [1, 6]; got {h:g} / {self.spacing:g} = "
+                             f"{self.support_ratio:g} (SPHConfig.support_radius or sph:spacing)")
         kernel_id = KERNEL_IDS[config.kernel]
         _, grad2 = lattice_sums(self.spacing, h, config.kernel)
 
@@ -732,8 +740,8 @@ class SolverSPH(SolverBase, CouplingInterface):
     # ------------------------------------------------------------------ Newton API
     @classmethod
     def register_custom_attributes(cls, builder: newton.ModelBuilder) -> None:
-        """Declare the ``sph`` namespace: per-particle ``rest_density`` [kg/m^3] (0 = not a fluid particle) and
-        ``support_radius`` [m] on the model, ``density`` and ``pressure`` [Pa] on the state, the per-shape
+        """Declare the ``sph`` namespace: per-particle ``rest_density`` [kg/m^3] (0 = not a fluid particle),
+        ``support_radius`` [m] and ``spacing`` [m] (the lattice spacing the particle was built at) on the model, ``density`` and ``pressure`` [Pa] on the state, the per-shape
         ``container`` flag (1 = the fluid lives inside this shape) and ``wall_viscosity``: the artificial-viscosity
         coefficient of the shape's wall (boundary.py; per local axis for a box container's faces, x for a plane;
         0 = free-slip)."""
@@ -742,7 +750,7 @@ class SolverSPH(SolverBase, CouplingInterface):
         A = newton.ModelBuilder.CustomAttribute
         F = newton.Model.AttributeFrequency
         M = newton.Model.AttributeAssignment
-        for name, default in (("rest_density", 0.0), ("support_radius", 0.0)):
+        for name, default in (("rest_density", 0.0), ("support_radius", 0.0), ("spacing", 0.0)):
             builder.add_custom_attribute(
                 A(name=name, frequency=F.PARTICLE, assignment=M.MODEL, dtype=wp.float32, default=default,
                   namespace="sph")
