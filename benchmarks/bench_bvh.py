@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sphere_newton.bench.accuracy import card_name  # noqa: E402
 from sphere_newton.scene import make_scene  # noqa: E402
-from sphere_newton.sph.kernels import kernel_w  # noqa: E402
+from sphere_newton.sph.smoothing import kernel_w  # noqa: E402
 
 
 @wp.kernel

@@ -20,6 +20,7 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from sphere_newton.sph.methods import get_method  # noqa: E402
 from sphere_newton.validation.dambreak import surge_table, validation_data_dir  # noqa: E402
 
 
@@ -42,7 +43,7 @@ def main(argv=None) -> int:
     for r in records:
         if r["case"] != "dambreak" or "wall_viscosity" not in r:  # runs before the walls' viscosity: the tables
             continue
-        ls = {"wcsph": "-", "pcisph": "--", "dfsph": ":"}[r["method"]]
+        ls = get_method(r["method"]).style[2]
         ax.plot(r["T_series"], r["Z_series"], ls,
                 label=f"{r['method'].upper()} {r['particles']} particles ({r['card']}): "
                       f"{100 * r['surge_front_error_mean']:.1f}%")
@@ -67,7 +68,7 @@ def main(argv=None) -> int:
             zz = np.linspace(0, max(z) + 0.01, 50)
             ax.plot(1000 * 9.81 * np.clip(0.2 - zz, 0, None), zz, "k-", label="rho g (H - z)")
             exact_done = True
-        mk = "o" if r["method"] == "wcsph" else "s"
+        mk = get_method(r["method"]).style[1]
         ax.plot(r["profile_pressure"], z, mk, ms=3, mfc="none",
                 label=f"{r['method'].upper()} {r['particles']} ({r['card']}): L2 {100 * r['pressure_error_l2']:.1f}%")
     ax.set_xlabel("pressure [Pa] (layer means of the SPH pressure field)")

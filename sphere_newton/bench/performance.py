@@ -15,6 +15,7 @@ import numpy as np
 import warp as wp
 
 from ..scene.scenes import make_scene
+from ..sph.methods import get_method
 from .accuracy import card_name
 
 SEED_STEPS_PER_SECOND = {"cube": 691.0}  # SPHere (LuisaCompute), 125k particles, WCSPH, RX 7900 GRE
@@ -129,7 +130,7 @@ def roofline(card: str, particles: int, method: str) -> dict:
     """The memory-bandwidth floor of one substep: the bytes each particle's kernels must move (KERNEL_BYTES),
     over the card's peak bandwidth."""
     kernels = ["hash_grid", "compute_density", "advance_position"]
-    kernels += ["wcsph_forces"] if method == "wcsph" else ["nonpressure_forces"]
+    kernels += ["wcsph_forces" if get_method(method).explicit else "nonpressure_forces"]
     bytes_per_step = particles * sum(KERNEL_BYTES[k] for k in kernels)
     peak = next((bw for name, bw in PEAK_BANDWIDTH.items() if name in card), None)
     floor = bytes_per_step / peak if peak else None

@@ -7,7 +7,10 @@ import csv
 import json
 from pathlib import Path
 
-METHOD_STYLE = {"wcsph": ("tab:blue", "o"), "pcisph": ("tab:orange", "s"), "dfsph": ("tab:green", "^")}
+from ..sph.methods import all_methods
+
+METHOD_STYLE = {m.name: m.style[:2] for m in all_methods()}
+"""Colour and marker of each registered pressure method's rows (``PressureMethod.style``)."""
 
 
 def format_table(rows: list[dict], columns: list[str]) -> str:

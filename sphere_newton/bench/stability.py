@@ -20,6 +20,7 @@ from collections.abc import Callable
 
 from ..sph import SimulationDivergedError
 from ..sph.config import METHODS
+from ..sph.methods import DEFAULT_METHOD
 from ..validation import CASES
 
 DT_FACTOR = math.sqrt(2.0)
@@ -98,7 +99,7 @@ def summarize(runs: list[dict]) -> list[dict]:
             row.update(failed_dt=r["dt"], failure=r["failure"], detection=r["detection"])
     out = list(rows.values())
     for case in {r["case"] for r in out}:
-        base = next((r["largest_stable_dt"] for r in out if r["case"] == case and r["method"] == "wcsph"), None)
+        base = next((r["largest_stable_dt"] for r in out if r["case"] == case and r["method"] == DEFAULT_METHOD), None)
         for r in out:
             if r["case"] == case and base and r["largest_stable_dt"]:
                 r["dt_vs_wcsph"] = r["largest_stable_dt"] / base

@@ -37,7 +37,7 @@ import warp as wp
 import newton
 
 from ..cloth.collision import closest_on_triangle
-from ..sph.diagnostics import F_DT, diverged
+from ..sph.diagnostics import diverged
 from ..sph.params import is_fluid
 
 BARY_EPS = wp.constant(1.0e-4)
@@ -164,11 +164,11 @@ def swept_contact(xo: wp.vec3, xn: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3, 
 
 
 @wp.func
-def step_dt(stats: wp.array[wp.float32], dt: float) -> float:
+def step_dt(substep_dt: wp.array[wp.float32], dt: float) -> float:
     """The step the position changes happen in: ``dt`` if given (> 0), else the fluid's substep."""
     if dt > 0.0:
         return dt
-    return stats[F_DT]
+    return substep_dt[0]
 
 
 @wp.func
@@ -228,7 +228,7 @@ def solve_contacts(
     cloth_inv_mass: wp.array[float],
     count: wp.array[float],
     status: wp.array[wp.int32],
-    stats: wp.array[wp.float32],
+    substep_dt: wp.array[wp.float32],
     x_old: wp.array[wp.vec3],
     x_ref: wp.array[wp.vec3],
     x: wp.array[wp.vec3],
@@ -291,13 +291,13 @@ def solve_contacts(
         wp.atomic_add(cloth_delta, f[1], ns * (-w1 * bc[1] * lam))
         wp.atomic_add(cloth_delta, f[2], ns * (-w2 * bc[2] * lam))
     x[i] = xn + dxp
-    v[i] = v[i] + dxp / step_dt(stats, dt)
+    v[i] = v[i] + dxp / step_dt(substep_dt, dt)
 
 
 @wp.kernel
 def apply_cloth_delta(
     ids: wp.array[wp.int32],
-    stats: wp.array[wp.float32],
+    substep_dt: wp.array[wp.float32],
     cloth_delta: wp.array[wp.vec3],
     count: wp.array[float],
     dt: float,
@@ -307,7 +307,7 @@ def apply_cloth_delta(
     i = ids[wp.tid()]
     d = cloth_delta[i]
     x[i] = x[i] + d
-    v[i] = v[i] + d / step_dt(stats, dt)
+    v[i] = v[i] + d / step_dt(substep_dt, dt)
     cloth_delta[i] = wp.vec3(0.0)
     count[i] = 0.0
 
@@ -454,11 +454,12 @@ class FluidClothCoupling:
                       device=device)
             wp.launch(solve_contacts, dim=n,
                       inputs=[*common, model.particle_inv_mass, cloth.inv_mass, self.count, solver.status,
-                              solver.stats, self.x_old, self.x_before_cloth, x, v, self.delta, self.contacts, final,
-                              dt],
+                              solver.substep_dt, self.x_old, self.x_before_cloth, x, v, self.delta, self.contacts,
+                              final, dt],
                       device=device)
             wp.launch(apply_cloth_delta, dim=cloth.cloth_count,
-                      inputs=[cloth.cloth_particles, solver.stats, self.delta, self.count, dt, x, v], device=device)
+                      inputs=[cloth.cloth_particles, solver.substep_dt, self.delta, self.count, dt, x, v],
+                      device=device)
         if self.count_crossings:
             wp.launch(count_crossings, dim=n,
                       inputs=[self.grid.id, self.query_radius, cloth.triangles, flags, rest_density, world,

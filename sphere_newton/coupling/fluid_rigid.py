@@ -7,13 +7,17 @@ the wall acceleration ``a_ik`` the fluid solver gave particle ``i`` from each bo
 and adds the opposite impulse ``-m_i a_ik dt`` (force at the wall point ``x_i - d n``, torque about the body's
 COM) to the body:
 
-- WCSPH: the explicit pressure term ``-p_i/rho_i^2 rho0 grad gamma_k`` plus the hydrostatic wall term;
-- DFSPH: the wall part of both velocity solves, ``-(k_i^div + k_i^dens) rho0 grad gamma_k`` (each solve's
-  ``k_i`` is the sum of the increments it applied, warm start included, all at the substep's positions),
-  plus the hydrostatic wall term of the non-pressure forces (with the pressure they read).
+``a_ik = -kappa_i rho0 grad gamma_k`` plus the hydrostatic wall term, with the pressure method's wall factor
+``kappa_i`` (``PressureMethod.wall_pressure_factor``; the solver evaluates it, ``SolverSPH.accumulate_wall_reaction``):
+
+- WCSPH: the explicit ``p_i/rho_i^2``;
+- DFSPH: the wall part of both velocity solves, ``k_i^div + k_i^dens`` (each solve's ``k_i`` is the sum of
+  the increments it applied, warm start included, all at the substep's positions), with the hydrostatic
+  wall term of the non-pressure forces (with the pressure they read);
+- IISPH: ``p_i/rho_i^2`` of the converged pressures.
 
 The fluid's last-resort wall contact (``advance_position``) adds what it takes out of particles touching a
-body (``SolverSPH.wall_impulse``). After the fluid step the summed impulse divided by the step is the body
+body (``SolverSPH.wall_contact_impulse``). After the fluid step the summed impulse divided by the step is the body
 wrench for the rigid solver's step (Newton's ``SolverMuJoCo``), so over a coupled step the fluid and the
 bodies exchange exactly equal and opposite momentum (the bodies react one step later: a lagged, explicit
 coupling).
@@ -25,63 +29,6 @@ import numpy as np
 import warp as wp
 
 import newton
-
-from ..sph.boundary import Colliders, collider_terms
-from ..sph.diagnostics import F_DT, diverged
-from ..sph.params import BOUNDARY_PRESSURE, METHOD_DFSPH, FluidParams, is_fluid, wall_support_accel
-
-
-@wp.kernel
-def accumulate_body_reaction(
-    params: FluidParams,
-    colliders: Colliders,
-    body_q: wp.array[wp.transform],
-    x: wp.array[wp.vec3],
-    mass: wp.array[float],
-    flags: wp.array[wp.int32],
-    world: wp.array[wp.int32],
-    rest_density: wp.array[float],
-    density: wp.array[float],
-    pressure: wp.array[float],
-    kappa_divergence: wp.array[float],
-    kappa_density: wp.array[float],
-    gravity: wp.array[wp.vec3],
-    status: wp.array[wp.int32],
-    stats: wp.array[wp.float32],
-    impulse: wp.array[wp.spatial_vector],
-):
-    """Add ``-m_i a_ik dt`` of every body shape ``k`` near fluid particle ``i`` to its body's impulse."""
-    i = wp.tid()
-    if not is_fluid(flags, rest_density, i) or diverged(status):
-        return
-    if params.boundary != BOUNDARY_PRESSURE:
-        return
-    dt = stats[F_DT]
-    xi = x[i]
-    w = world[i]
-    g = gravity[wp.max(w, 0)]
-    rho = density[i]
-    p = pressure[i]
-    rho0 = rest_density[i]
-    mi = mass[i]
-    kappa = p / (rho * rho)  # the wall's pressure factor (WCSPH: explicit; DFSPH: what both solves applied)
-    if params.method == METHOD_DFSPH:
-        kappa = kappa_divergence[i] + kappa_density[i]
-    for k in range(colliders.count):
-        b = colliders.body[k]
-        if b < 0:
-            continue
-        sw = colliders.world[k]
-        if sw >= 0 and sw != w:
-            continue
-        gs, gv, d, n, sup = collider_terms(colliders, k, body_q, xi, params.h, g)
-        if gs <= 0.0 and wp.length(sup) == 0.0:
-            continue
-        a = -kappa * rho0 * gv + wall_support_accel(p, rho, rho0, sup, g, params.h)
-        f = -mi * a  # force of particle i on the body
-        com = wp.transform_point(body_q[b], colliders.body_com[b])
-        arm = (xi - d * n) - com
-        wp.atomic_add(impulse, b, wp.spatial_vector(f * dt, wp.cross(arm, f) * dt))
 
 
 @wp.kernel
@@ -102,17 +49,15 @@ class FluidRigidCoupling:
     then per coupled step call :meth:`begin`, step the fluid, and :meth:`apply` (adds the fluid's wrench to
     ``state.body_f``) before stepping the rigid solver.
 
-    WCSPH and DFSPH with the pressure boundary are supported (PCISPH would need its iterated wall term per
-    iteration: it raises).
+    The fluid's method and boundary model must give a wall reaction (``SolverSPH.supports_two_way_rigid``:
+    WCSPH, DFSPH and IISPH with the pressure boundary; PCISPH would need its iterated wall term per iteration).
     """
 
     def __init__(self, fluid, model: newton.Model | None = None):
         cfg = fluid.config
-        if cfg.method not in ("wcsph", "dfsph"):
-            raise ValueError(f"SPHConfig.method must be 'wcsph' or 'dfsph' for two-way rigid coupling; got "
-                             f"{cfg.method!r}")
-        if cfg.boundary != "pressure":
-            raise ValueError(f"SPHConfig.boundary must be 'pressure' for two-way rigid coupling; got {cfg.boundary!r}")
+        if not fluid.supports_two_way_rigid:
+            raise ValueError(f"SPHConfig.method {cfg.method!r} with SPHConfig.boundary {cfg.boundary!r} gives no "
+                             "wall reaction for two-way rigid coupling")
         if cfg.neighbor_search != "hashgrid":
             raise ValueError("SPHConfig.neighbor_search must be 'hashgrid' for coupling (particle order is shared)")
         self.fluid = fluid
@@ -124,14 +69,7 @@ class FluidRigidCoupling:
         self.track_total = False
 
     def before_advance(self, solver, view, body_q: wp.array) -> None:
-        wp.launch(
-            accumulate_body_reaction, dim=self.model.particle_count,
-            inputs=[solver.params, solver.colliders, body_q, view.x, view.mass, view.flags,
-                    view.world, view.rest_density, view.density, view.pressure, view.kappa_divergence,
-                    view.kappa_density, self.model.gravity, solver.status,
-                    solver.stats, self.impulse],
-            device=self.model.device,
-        )
+        solver.accumulate_wall_reaction(view, body_q, self.impulse)
 
     def after_advance(self, solver, view, body_q: wp.array) -> None:
         pass
@@ -139,13 +77,13 @@ class FluidRigidCoupling:
     def begin(self) -> None:
         """Start a coupled step: zero the impulse accumulators (ours and the fluid's wall contact's)."""
         self.impulse.zero_()
-        self.fluid.wall_impulse.zero_()
+        self.fluid.reset_wall_contact_impulse()
 
     def apply(self, state: newton.State, dt: float) -> None:
         """Add the impulse the fluid gave the bodies during the last fluid step of ``dt`` as the wrench
         ``impulse / dt`` to ``state.body_f`` (world frame, torque about the COM)."""
         wp.launch(impulse_to_wrench, dim=self.model.body_count,
-                  inputs=[self.impulse, self.fluid.wall_impulse, 1.0 / float(dt), state.body_f],
+                  inputs=[self.impulse, self.fluid.wall_contact_impulse, 1.0 / float(dt), state.body_f],
                   device=self.model.device)
         if self.track_total:
-            self.total_impulse += self.impulse.numpy().sum(axis=0) + self.fluid.wall_impulse.numpy().sum(axis=0)
+            self.total_impulse += self.impulse.numpy().sum(axis=0) + self.fluid.wall_contact_impulse.numpy().sum(axis=0)

@@ -10,7 +10,7 @@ import numpy as np
 
 import newton
 
-from ..sph.kernels import lattice_sums
+from ..sph.smoothing import lattice_sums
 from ..sph.solver import SolverSPH
 
 

@@ -879,15 +879,21 @@ def load_usd(
                                          spacing_for_count)
 
     # --- two-way rigid coupling is WCSPH/DFSPH-only (coupling/fluid_rigid.py): refuse other methods up front
-    coupled_method = config is not None and config.method in ("wcsph", "dfsph")
-    if has_fluid and _stage_has_bodies(desc.stage) and (not coupled_method or config.boundary != "pressure"):
+    from ..sph.boundary_models import BOUNDARY_MODELS  # noqa: PLC0415
+    from ..sph.methods import all_methods, get_method  # noqa: PLC0415
+
+    coupled_method = config is not None and get_method(config.method).two_way_rigid
+    two_way_boundary = config is not None and BOUNDARY_MODELS[config.boundary].two_way
+    if has_fluid and _stage_has_bodies(desc.stage) and (not coupled_method or not two_way_boundary):
         key, value = ("method", config.method) if not coupled_method else ("boundary", config.boundary)
         where = desc.sph_settings_source.get(key) or (desc.fluids or desc.emitters)[0].path
         origin = "set on this prim" if desc.sph_settings_source.get(key) == where and desc.sph_settings.get(
             key) == value else "given by the caller (method/config)"
         raise UsdSchemaError(where, SPH_NS + key, f"is {value!r} ({origin}), but the stage has rigid bodies "
-                             "(PhysicsRigidBodyAPI) and two-way fluid-rigid coupling needs method 'wcsph' or "
-                             "'dfsph' with boundary 'pressure' (docs/coupling.md)")
+                             "(PhysicsRigidBodyAPI) and two-way fluid-rigid coupling needs one of the methods "
+                             f"{', '.join(m.name for m in all_methods() if m.two_way_rigid)} with one of the "
+                             f"boundaries {', '.join(b for b, m in BOUNDARY_MODELS.items() if m.two_way)} "
+                             "(docs/coupling.md)")
 
     # --- one world
     up = {"X": newton.Axis.X, "Y": newton.Axis.Y, "Z": newton.Axis.Z}[desc.up_axis]

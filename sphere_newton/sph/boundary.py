@@ -8,11 +8,11 @@ volume of both faces.
 
 Pressure boundary (default): the wall is a continuum of rest density ``rho0``. A particle near a wall gets
 the density ``rho0 * gamma`` with ``gamma`` the part of its kernel support beyond the wall (tabulated by
-:func:`~sphere_newton.sph.kernels.wall_fraction_table`, exact for the faces, edges and corners of a box
+:func:`~sphere_newton.sph.smoothing.wall_fraction_table`, exact for the faces, edges and corners of a box
 container), and the pressure force ``-p_i/rho_i^2 rho0 grad gamma``, the exact gradient of that density
-term (so walls conserve energy). The wall distance is shifted (:func:`~sphere_newton.sph.kernels.wall_offset`)
+term (so walls conserve energy). The wall distance is shifted (:func:`~sphere_newton.sph.smoothing.wall_offset`)
 so a lattice resting on a wall is at rest density, and stretched about the first particle layer
-(:func:`~sphere_newton.sph.kernels.wall_stretch`) so the wall pushes as hard as the mirrored fluid would.
+(:func:`~sphere_newton.sph.smoothing.wall_stretch`) so the wall pushes as hard as the mirrored fluid would.
 Walls also carry the hydrostatic part of the wall pressure, ``p_wall(y) = p_i + rho_i g . (y - x_i)``
 (Adami et al. 2012): the force ``-(rho0/rho_i) M_wall g`` with ``M_wall`` the wall's share of the gradient
 normalisation (:func:`wall_moment_table`), weighted by ``min(1, p_i / (rho_i |g| h))`` so it acts only where
@@ -28,7 +28,7 @@ import newton
 from newton.geometry import sdf_box, sdf_capsule, sdf_mesh, sdf_sphere
 
 from .viscosity import artificial_viscosity
-from .kernels import WALL_TABLE_NODES, wall_fraction_table, wall_moment_table, wall_offset, wall_stretch
+from .smoothing import WALL_TABLE_NODES, wall_fraction_table, wall_moment_table, wall_offset, wall_stretch
 
 GEO_PLANE = wp.constant(int(newton.GeoType.PLANE))
 GEO_SPHERE = wp.constant(int(newton.GeoType.SPHERE))
@@ -90,7 +90,7 @@ def wall_fraction(table: wp.array[wp.vec4], a: float, b: float, c: float) -> wp.
 
 @wp.func
 def wall_moment(table: wp.array[wp.vec2], q: float) -> wp.vec2:
-    """Linear interpolation of (a_n, a_t) of :func:`~sphere_newton.sph.kernels.wall_moment_table`."""
+    """Linear interpolation of (a_n, a_t) of :func:`~sphere_newton.sph.smoothing.wall_moment_table`."""
     f = (wp.clamp(q, -1.0, 1.0) + 1.0) * 0.5 * float(WALL_TABLE_NODES - 1)
     k = wp.min(int(f), WALL_TABLE_NODES - 2)
     t = f - float(k)

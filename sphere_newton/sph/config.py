@@ -6,31 +6,35 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields, replace
 
-METHODS = ("wcsph", "pcisph", "dfsph")
+from .boundary_models import BOUNDARY_MODELS
+from .checks import check_bool as _check_bool
+from .checks import check_choice as _check_choice
+from .checks import check_range as _check_range
+from .methods import DEFAULT_METHOD, METHOD_NAMES, all_methods, get_method
+
 KERNELS = ("cubic", "wendland_c2")
 VISCOSITY_MODELS = ("artificial", "xsph", "none")
-BOUNDARY_MODES = ("pressure", "simple")
 NEIGHBOR_SEARCHES = ("hashgrid", "sorted", "cells")
+METHODS = METHOD_NAMES
+"""The registered pressure methods (:data:`~sphere_newton.sph.methods.PRESSURE_METHODS`)."""
+BOUNDARY_MODES = tuple(BOUNDARY_MODELS)
+"""The registered boundary models (:data:`~sphere_newton.sph.boundary_models.BOUNDARY_MODELS`)."""
 
 
-def _check_choice(name: str, value: str, allowed: tuple[str, ...]) -> None:
-    if value not in allowed:
-        raise ValueError(f"SPHConfig.{name} must be one of {', '.join(allowed)}; got {value!r}")
-
-
-def _check_range(name: str, value, lo: float | None, hi: float | None, lo_open=False, hi_open=False) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ValueError(f"SPHConfig.{name} must be a finite number; got {value!r}")
-    bad_lo = lo is not None and (value <= lo if lo_open else value < lo)
-    bad_hi = hi is not None and (value >= hi if hi_open else value > hi)
-    if bad_lo or bad_hi:
-        left = "(" if lo_open else "["
-        right = ")" if hi_open else "]"
-        rng = f"{left}{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}{right}"
-        raise ValueError(f"SPHConfig.{name} must be in {rng}; got {value!r}")
+def _with_method_options(cls):
+    """Add every registered method's options as fields ``<method>_<option>`` (before ``dataclass``)."""
+    annotations = dict(cls.__dict__.get("__annotations__", {}))
+    for method in all_methods():
+        for f in fields(method.Options):
+            key = f"{method.name}_{f.name}"
+            annotations[key] = f.type
+            setattr(cls, key, f.default)
+    cls.__annotations__ = annotations
+    return cls
 
 
 @dataclass(frozen=True)
+@_with_method_options
 class SPHConfig:
     """Parameters of the SPH fluid solver. Every field is checked on construction.
 
@@ -39,9 +43,11 @@ class SPHConfig:
     speed of sound from the fluid's height (see :class:`SolverSPH`).
     """
 
-    method: str = "wcsph"
-    """Pressure solver: ``"wcsph"`` (Tait equation of state), ``"pcisph"`` (predictive-corrective) or
-    ``"dfsph"`` (divergence-free: a density and a divergence solver)."""
+    method: str = DEFAULT_METHOD
+    """Pressure method, a name of :data:`~sphere_newton.sph.methods.PRESSURE_METHODS`: ``"wcsph"`` (Tait
+    equation of state), ``"pcisph"`` (predictive-corrective), ``"dfsph"`` (divergence-free: a density and a
+    divergence solver) or ``"iisph"`` (implicit incompressible). Each method's options are the fields
+    ``<method>_<option>`` (e.g. ``dfsph_tolerance``), documented on its ``Options`` class."""
     kernel: str = "cubic"
     """Smoothing kernel: ``"cubic"`` (cubic spline, the seed's) or ``"wendland_c2"``."""
     support_radius: float | None = None
@@ -69,8 +75,9 @@ class SPHConfig:
     """XSPH smoothing factor epsilon in [0, 1]."""
 
     boundary: str = "pressure"
-    """Static collider model: ``"pressure"`` (wall integral density and mirrored pressure, so walls carry
-    the correct hydrostatic load) or ``"simple"`` (the seed's: reflect with restitution, absorb energy)."""
+    """Boundary model, a name of :data:`~sphere_newton.sph.boundary_models.BOUNDARY_MODELS`: ``"pressure"``
+    (wall integral density and mirrored pressure, so walls carry the correct hydrostatic load) or ``"simple"``
+    (the seed's: reflect with restitution, absorb energy)."""
     restitution: float = 0.7
     """Simple boundary: normal velocity after a wall hit is ``-restitution`` times the velocity before."""
     energy_absorption: float = 0.3
@@ -85,27 +92,8 @@ class SPHConfig:
     dt_max: float = 5.0e-3
     """Largest substep [s]."""
 
-    pcisph_tolerance: float = 1.0e-3
-    """PCISPH stops iterating when the mean compression (rho* - rho0)/rho0 is below this."""
-    pcisph_max_error: float = 0.01
-    """... and the largest compression of any particle is below this."""
-    pcisph_min_iterations: int = 3
-    pcisph_max_iterations: int = 100
-
-    dfsph_tolerance: float = 5.0e-4
-    """DFSPH density solver: stop when the mean predicted compression is below this ..."""
-    dfsph_max_error: float = 0.01
-    """... and the largest below this."""
-    dfsph_min_iterations: int = 2
-    dfsph_max_iterations: int = 100
-    dfsph_divergence_tolerance: float = 1.0e-3
-    """DFSPH divergence solver: stop when the mean of dt max(Drho/Dt, 0) / rho0 is below this."""
-    dfsph_divergence_min_iterations: int = 1
-    dfsph_divergence_max_iterations: int = 100
-    dfsph_warm_start: bool = True
-    """Start each DFSPH solve from the previous substep's pressures (the divergence solver from half)."""
     iteration_target: int = 10
-    """PCISPH/DFSPH adaptive step: a substep whose pressure solve took more iterations than this shrinks the
+    """Iterative methods' adaptive step: a substep whose pressure solve took more iterations than this shrinks the
     next one (by sqrt(target / iterations), at most to half); under half of it the cap grows 10% per substep.
     The cap starts at the WCSPH step, so a fluid starting from rest ramps up. 0: no shrinking (the cap only
     ramps up to dt_max)."""
@@ -145,31 +133,16 @@ class SPHConfig:
         _check_range("xsph_epsilon", self.xsph_epsilon, 0.0, 1.0)
         _check_range("restitution", self.restitution, 0.0, 1.0)
         _check_range("energy_absorption", self.energy_absorption, 0.0, 1.0)
-        if not isinstance(self.adaptive_dt, bool):
-            raise ValueError(f"SPHConfig.adaptive_dt must be True or False; got {self.adaptive_dt!r}")
+        _check_bool("adaptive_dt", self.adaptive_dt)
         _check_range("cfl", self.cfl, 0.0, 1.0, lo_open=True)
         _check_range("dt_min", self.dt_min, 0.0, None, lo_open=True)
         _check_range("dt_max", self.dt_max, self.dt_min, 1.0)
-        _check_range("pcisph_tolerance", self.pcisph_tolerance, 0.0, 0.1, lo_open=True)
-        _check_range("pcisph_max_error", self.pcisph_max_error, self.pcisph_tolerance, 1.0)
-        if not isinstance(self.dfsph_warm_start, bool):
-            raise ValueError(f"SPHConfig.dfsph_warm_start must be True or False; got {self.dfsph_warm_start!r}")
-        _check_range("dfsph_tolerance", self.dfsph_tolerance, 0.0, 0.1, lo_open=True)
-        _check_range("dfsph_max_error", self.dfsph_max_error, self.dfsph_tolerance, 1.0)
-        _check_range("dfsph_divergence_tolerance", self.dfsph_divergence_tolerance, 0.0, 0.1, lo_open=True)
-        for name in ("pcisph_min_iterations", "pcisph_max_iterations", "dfsph_min_iterations",
-                     "dfsph_max_iterations", "dfsph_divergence_min_iterations", "dfsph_divergence_max_iterations",
-                     "iteration_target", "check_interval"):
+        for name in ("iteration_target", "check_interval"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):
                 raise ValueError(f"SPHConfig.{name} must be an integer; got {value!r}")
-        _check_range("pcisph_min_iterations", self.pcisph_min_iterations, 1, 1000)
-        _check_range("pcisph_max_iterations", self.pcisph_max_iterations, self.pcisph_min_iterations, 10000)
-        _check_range("dfsph_min_iterations", self.dfsph_min_iterations, 1, 1000)
-        _check_range("dfsph_max_iterations", self.dfsph_max_iterations, self.dfsph_min_iterations, 10000)
-        _check_range("dfsph_divergence_min_iterations", self.dfsph_divergence_min_iterations, 1, 1000)
-        _check_range("dfsph_divergence_max_iterations", self.dfsph_divergence_max_iterations,
-                     self.dfsph_divergence_min_iterations, 10000)
+        for method in all_methods():
+            self._options_of(method).validate(method.name)
         _check_range("iteration_target", self.iteration_target, 0, 10000)
         _check_range("check_interval", self.check_interval, 1, None)
         _check_range("max_density_ratio", self.max_density_ratio, 1.0, None, lo_open=True)
@@ -193,6 +166,14 @@ class SPHConfig:
                     f"SPHConfig.domain_lower must be below domain_upper on every axis; "
                     f"got {self.domain_lower} and {self.domain_upper}"
                 )
+
+    def _options_of(self, method):
+        return method.Options(**{f.name: getattr(self, f"{method.name}_{f.name}") for f in fields(method.Options)})
+
+    @property
+    def method_options(self):
+        """The options of the configured method (its ``Options`` instance)."""
+        return self._options_of(get_method(self.method))
 
     def replace(self, **changes) -> SPHConfig:
         """A copy with some fields changed (validated again)."""

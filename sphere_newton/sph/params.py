@@ -1,42 +1,41 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Scalar parameters every fluid kernel receives, packed in one Warp struct."""
+"""Scalar parameters every fluid kernel receives, packed in one Warp struct.
+
+Nothing here names a pressure method or a boundary model: each sets the traits it needs (``sound_cfl``,
+``iteration_cap``; ``wall_density``, ``wall_reflect``, ``contact_radius``) when the solver is built.
+"""
 
 from __future__ import annotations
 
 import warp as wp
 
-import newton
+from .particles import ACTIVE, is_fluid
+from .smoothing import kernel_w
 
-from .kernels import kernel_w
-
-ACTIVE = wp.constant(int(newton.ParticleFlags.ACTIVE))
-METHOD_WCSPH = wp.constant(0)
-METHOD_PCISPH = wp.constant(1)
-METHOD_DFSPH = wp.constant(2)
-METHOD_IDS = {"wcsph": 0, "pcisph": 1, "dfsph": 2}
-BOUNDARY_PRESSURE = wp.constant(0)
-BOUNDARY_SIMPLE = wp.constant(1)
-BOUNDARY_IDS = {"pressure": 0, "simple": 1}
+__all__ = ["ACTIVE", "FluidParams", "is_fluid", "self_density", "wall_support_accel"]
 
 
 @wp.struct
 class FluidParams:
-    method: int
     kernel: int
     h: float  # support radius [m]
-    spacing: float  # particle spacing l = h / 2 [m]
+    spacing: float  # particle spacing l [m]
     c0: float  # speed of sound [m/s]
     tait_gamma: float
     viscosity: int
     alpha: float
     xsph_eps: float
-    boundary: int
     restitution: float
     absorption: float
     cfl: float
     dt_min: float
     dt_max: float
     adaptive: int
+    sound_cfl: int  # 1: the CFL step includes the speed of sound (an explicit equation of state)
+    iteration_cap: int  # 1: the iteration-count cap limits the step (an iterative pressure solve)
+    wall_density: int  # 1: the boundary model adds the wall's density (and its pressure force)
+    wall_reflect: int  # 1: the last-resort wall contact reflects with restitution and absorption
+    contact_radius: float  # distance from a wall below which the wall contact acts [m]
     max_density_ratio: float
     max_speed: float
     max_density_error: float  # 0: off
@@ -44,28 +43,11 @@ class FluidParams:
     has_domain: int
     domain_lower: wp.vec3
     domain_upper: wp.vec3
-    pc_tolerance: float
-    pc_max_error: float
-    pc_min_iter: int
-    pc_max_iter: int
-    pc_lattice_grad2: float  # sum of |grad W|^2 over a full lattice neighbourhood [1/m^8]
-    df_tolerance: float
-    df_max_error: float
-    df_min_iter: int
-    df_max_iter: int
-    df_div_tolerance: float
-    df_div_min_iter: int
-    df_div_max_iter: int
-    iteration_target: int  # PCISPH/DFSPH: iterations per substep above which the substep shrinks (0: off)
+    iteration_target: int  # iterative methods: iterations per substep above which the substep shrinks (0: off)
     grid_shift: wp.vec3  # pitch of the lattice that keeps worlds apart in the neighbour grid (neighbors.py)
     grid_lattice: int  # worlds per lattice axis
     max_neighbors: int  # capacity of the neighbour list (SPHConfig.max_neighbors)
     traversal: int  # neighbors.TRAVERSAL_HASHGRID or TRAVERSAL_CELLS
-
-
-@wp.func
-def is_fluid(flags: wp.array[wp.int32], rest_density: wp.array[float], i: int) -> bool:
-    return (flags[i] & ACTIVE) != 0 and rest_density[i] > 0.0
 
 
 @wp.func

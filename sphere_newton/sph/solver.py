@@ -1,9 +1,13 @@
 # SPDX-License-Identifier: Apache-2.0
-"""SolverSPH: the fluid particles of a Newton model, stepped by WCSPH, PCISPH or DFSPH."""
+"""SolverSPH: the fluid particles of a Newton model, stepped by a registered pressure method.
+
+The shared pipeline of a substep lives here: the CFL step (timestep.py), the neighbour search, the density
+pass (densities, the boundary model's wall terms, the neighbour list), the non-pressure forces, the method's
+solve (:mod:`sphere_newton.sph.methods`), XSPH, and the position update with the last-resort wall contact.
+"""
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -13,19 +17,20 @@ import newton
 from newton.solvers import SolverBase
 from newton.solvers.experimental.coupled import CouplingInterface
 
-from .boundary import Colliders, body_point_velocity, build_colliders, sample_colliders, wall_viscosity_accel
+from .boundary import Colliders, body_point_velocity, build_colliders, collider_terms, sample_colliders, \
+    wall_viscosity_accel
+from .boundary_models import get_boundary_model
 from .config import SPHConfig
 from .diagnostics import (
-    F_AMAX,
     F_BAD_VALUE,
     F_COUNT,
-    F_DT,
     F_DIV_ERR,
+    F_DT,
     F_DT_CFL,
     F_DT_ITER,
     F_ERR_MEAN,
     F_ERR_SUM_DENSITY,
-    F_REMAINING,
+    F_AMAX,
     F_RHO_MAX,
     F_TIME,
     F_VMAX,
@@ -39,12 +44,12 @@ from .diagnostics import (
     S_DIV_ITER_TOTAL,
     S_DT,
     S_ESCAPED,
-    S_NEIGHBORS,
     S_ITER,
     S_ITER_TOTAL,
     S_LOST,
-    S_NEEDED,
     S_NAN,
+    S_NEEDED,
+    S_NEIGHBORS,
     S_PC_COND,
     S_SPEED,
     S_STEP_SUBSTEPS,
@@ -56,149 +61,25 @@ from .diagnostics import (
     diverged,
     flag_divergence,
     fold_host,
-    fold_max,
     launch_fold,
     stripe_add,
     stripe_max,
     vec_finite,
 )
-from .dfsph import DFSPHSolver, dfsph_factor
-from .kernels import KERNEL_IDS, kernel_grad, kernel_w, lattice_sums
+from .methods import get_method
 from .neighbors import TRAVERSAL_CELLS, TRAVERSAL_HASHGRID, CellGrid, NeighborSearch, cell_coords, cell_row, grid_point
-from .params import (
-    ACTIVE,
-    BOUNDARY_IDS,
-    BOUNDARY_PRESSURE,
-    BOUNDARY_SIMPLE,
-    METHOD_DFSPH,
-    METHOD_IDS,
-    METHOD_WCSPH,
-    FluidParams,
-    is_fluid,
-    wall_support_accel,
-)
-from .pcisph import PCISPHPressure
-from .reorder import CellReorder, ParticleView
+from .params import ACTIVE, FluidParams, wall_support_accel
+from .particles import FluidParticles, NeighborList, ParticleView, WallTerms, fluid_at
+from .reorder import CellReorder
+from .smoothing import KERNEL_IDS, kernel_w
+from .timestep import begin_step, choose_dt, reduce_speed
 from .viscosity import VISC_ARTIFICIAL, VISCOSITY_IDS, artificial_viscosity, xsph_term
-from .wcsph import tait_pressure, wcsph_forces
-
-
-@wp.kernel
-def begin_step(dt: float, status: wp.array[wp.int32], stats: wp.array[wp.float32]):
-    stats[F_REMAINING] = dt
-    fold_max(stats, F_VMAX)
-    stats[F_VMAX] = 0.0
-    status[S_STEP_SUBSTEPS] = 0
-    status[S_ITER_TOTAL] = 0
-    status[S_DIV_ITER_TOTAL] = 0
-    status[S_NEEDED] = 0
-    if dt > 0.0 and not diverged(status):
-        status[S_COND] = 1
-    else:
-        status[S_COND] = 0
-
-
-@wp.kernel
-def reduce_speed(
-    v: wp.array[wp.vec3], flags: wp.array[wp.int32], rest_density: wp.array[float], stats: wp.array[wp.float32]
-):
-    i = wp.tid()
-    if is_fluid(flags, rest_density, i):
-        stripe_max(stats, F_VMAX, i, wp.length(v[i]))
-
-
-@wp.kernel
-def choose_dt(
-    params: FluidParams,
-    dt_fixed: float,
-    gravity_mag: float,
-    fixed_left: int,
-    status: wp.array[wp.int32],
-    stats: wp.array[wp.float32],
-):
-    """Pick the substep: CFL ``lambda l / (c0 + v_max)`` (WCSPH) or ``lambda l / v_max`` (PCISPH, DFSPH), the
-    force criterion ``0.25 sqrt(l / a_max)``, ``dt_max``, and for PCISPH and DFSPH the iteration-count cap;
-    then split what is left of the step evenly (or, for an unrolled step, into the ``fixed_left`` substeps
-    still to come)."""
-    if params.max_density_error > 0.0 and stats[F_COUNT] > 0.0:
-        mean_error = stats[F_ERR_SUM_DENSITY] / stats[F_COUNT]  # of the substep before
-        if mean_error > params.max_density_error:
-            flag_divergence(status, stats, S_DENSITY_MEAN, mean_error)
-            status[S_COND] = 0
-            return
-    vmax = stats[F_VMAX]
-    amax = wp.max(stats[F_AMAX], gravity_mag)
-    ell = params.spacing
-    dt = params.dt_max
-    if params.method == METHOD_WCSPH:
-        dt = wp.min(dt, params.cfl * ell / (params.c0 + vmax))
-    else:
-        if vmax > 0.0:
-            dt = wp.min(dt, params.cfl * ell / vmax)
-        dt = wp.min(dt, stats[F_DT_ITER])
-    if amax > 0.0:
-        dt = wp.min(dt, 0.25 * wp.sqrt(ell / amax))
-    stats[F_DT_CFL] = dt
-    remaining = stats[F_REMAINING]
-    if params.adaptive != 0:
-        if dt < params.dt_min:
-            flag_divergence(status, stats, S_DT, dt)
-            stats[F_DT] = 0.0
-            status[S_COND] = 0
-            return
-        if fixed_left > 0:
-            # unrolled step of a fixed substep count: equal parts; record if the CFL step wanted more
-            even = remaining / float(fixed_left)
-            if even > dt * 1.001:
-                need = status[S_STEP_SUBSTEPS] + int(wp.ceil(remaining / dt))
-                wp.atomic_max(status, S_NEEDED, need)
-            dt = even
-            remaining = remaining - dt
-            if fixed_left == 1:
-                remaining = 0.0
-        else:
-            n = wp.ceil(remaining / dt)
-            dt = remaining / wp.max(n, 1.0)
-            remaining = remaining - dt
-            if n <= 1.0:
-                remaining = 0.0
-    else:
-        dt = dt_fixed
-        remaining = 0.0
-    stats[F_REMAINING] = remaining
-    stats[F_DT] = dt
-    stats[F_TIME] = stats[F_TIME] + dt
-    status[S_SUBSTEP] = status[S_SUBSTEP] + 1
-    status[S_STEP_SUBSTEPS] = status[S_STEP_SUBSTEPS] + 1
-    stats[F_VMAX_LAST] = vmax
-    stats[F_VMAX] = 0.0
-    stats[F_AMAX] = 0.0
-    stats[F_RHO_MAX] = 0.0
-    stats[F_COUNT] = 0.0
-    stats[F_ERR_SUM_DENSITY] = 0.0
-    if remaining > 0.0:
-        status[S_COND] = 1
-    else:
-        status[S_COND] = 0
 
 
 @wp.func
-def density_term(params: FluidParams, xij: wp.vec3, r2: float, mi: float, mj: float,
-                 dfsph: bool) -> tuple[float, wp.vec3, float]:
-    """Neighbour j's share of particle i's density and, for DFSPH, of its factor's gradient sums."""
-    dw = mj * kernel_w(wp.sqrt(r2), params.h, params.kernel)
-    gw = wp.vec3(0.0)
-    g2 = float(0.0)
-    if dfsph:
-        gw = mj * kernel_grad(xij, params.h, params.kernel)
-        g2 = mi / mj * wp.dot(gw, gw)
-    return dw, gw, g2
-
-
-@wp.func
-def record_neighbor(neighbors: wp.array[wp.int32], n: int, i: int, count: int, capacity: int, j: int):
+def record_neighbor(ids: wp.array[wp.int32], n: int, i: int, count: int, capacity: int, j: int):
     if count < capacity:
-        neighbors[count * n + i] = j
+        ids[count * n + i] = j
 
 
 @wp.kernel
@@ -206,46 +87,31 @@ def compute_density(
     params: FluidParams,
     colliders: Colliders,
     body_q: wp.array[wp.transform],
+    body_qd: wp.array[wp.spatial_vector],
     grid: wp.uint64,
     cells: CellGrid,
-    order: wp.array[wp.int32],
-    x: wp.array[wp.vec3],
-    mass: wp.array[float],
-    flags: wp.array[wp.int32],
-    world: wp.array[wp.int32],
-    rest_density: wp.array[float],
+    fp: FluidParticles,
+    nb: NeighborList,
+    walls: WallTerms,
+    gravity: wp.array[wp.vec3],
     status: wp.array[wp.int32],
     stats: wp.array[wp.float32],
-    density: wp.array[float],
-    pressure: wp.array[float],
-    wall_grad: wp.array[wp.vec3],
-    gravity: wp.array[wp.vec3],
-    wall_support: wp.array[wp.vec3],
-    factor: wp.array[float],
-    neighbors: wp.array[wp.int32],
-    neighbor_count: wp.array[wp.int32],
-    body_qd: wp.array[wp.spatial_vector],
-    wall_flux: wp.array[float],
 ):
-    """Density (fluid sum plus the wall integral), the wall terms, the Tait pressure (WCSPH), the DFSPH
-    factor and moving-wall flux, and the neighbour list the later passes of the substep read
-    (``neighbors[k * n + i]``, the k-th neighbour of particle i: its fluid particles of the same world within
-    the support radius, in grid order);
-    flags NaN, density blow-up and a full list."""
+    """Density (fluid sum plus the boundary model's wall density), the wall terms, and the neighbour list the
+    later passes of the substep read (``nb.ids[k * n + i]``, the k-th neighbour of particle i: its fluid
+    particles of the same world within the support radius, in grid order); flags NaN, density blow-up and a
+    full list."""
     tid = wp.tid()
-    i = order[tid]
-    if not is_fluid(flags, rest_density, i):
-        neighbor_count[i] = 0
+    i = nb.order[tid]
+    if not fluid_at(fp, i):
+        nb.count[i] = 0
         return
-    xi = x[i]
-    w = world[i]
-    mi = mass[i]
+    xi = fp.x[i]
+    w = fp.world[i]
+    mi = fp.mass[i]
     rho = mi * kernel_w(0.0, params.h, params.kernel)
-    dfsph = params.method == METHOD_DFSPH
-    grad_sum = wp.vec3(0.0)
-    grad2_sum = float(0.0)
     h2 = params.h * params.h
-    n = neighbor_count.shape[0]
+    n = nb.count.shape[0]
     cap = params.max_neighbors
     count = int(0)
     if params.traversal == TRAVERSAL_CELLS:
@@ -258,51 +124,42 @@ def compute_density(
                 if r2 >= h2:
                     continue
                 j = cells.ids[k]
-                if world[j] != w or j == i:
+                if fp.world[j] != w or j == i:
                     continue
-                record_neighbor(neighbors, n, i, count, cap, j)
+                record_neighbor(nb.ids, n, i, count, cap, j)
                 count += 1
-                dw, gw, g2 = density_term(params, xij, r2, mi, mass[j], dfsph)
-                rho += dw
-                grad_sum += gw
-                grad2_sum += g2
+                rho += fp.mass[j] * kernel_w(wp.sqrt(r2), params.h, params.kernel)
     else:
         query = wp.hash_grid_query(grid, grid_point(params, xi, w), params.h)
         j = int(0)
         while wp.hash_grid_query_next(query, j):
-            xij = xi - x[j]
+            xij = xi - fp.x[j]
             r2 = wp.dot(xij, xij)
             if r2 >= h2:
                 continue
-            if world[j] != w or j == i:
+            if fp.world[j] != w or j == i:
                 continue
-            record_neighbor(neighbors, n, i, count, cap, j)
+            record_neighbor(nb.ids, n, i, count, cap, j)
             count += 1
-            dw, gw, g2 = density_term(params, xij, r2, mi, mass[j], dfsph)
-            rho += dw
-            grad_sum += gw
-            grad2_sum += g2
-    neighbor_count[i] = wp.min(count, params.max_neighbors)
+            rho += fp.mass[j] * kernel_w(wp.sqrt(r2), params.h, params.kernel)
+    nb.count[i] = wp.min(count, params.max_neighbors)
     if count > params.max_neighbors:
         flag_divergence(status, stats, S_NEIGHBORS, float(count))
-    rho0 = rest_density[i]
+    rho0 = fp.rest_density[i]
     grad = wp.vec3(0.0)
     support = wp.vec3(0.0)
-    if params.boundary == BOUNDARY_PRESSURE:
-        gamma, gv, d_min, n_min, sup, k_min, flux = sample_colliders(colliders, body_q, body_qd, xi, w, params.h,
-                                                                     gravity[wp.max(w, 0)])
+    flux = float(0.0)
+    if params.wall_density != 0:
+        gamma, gv, d_min, n_min, sup, k_min, fl = sample_colliders(colliders, body_q, body_qd, xi, w, params.h,
+                                                                   gravity[wp.max(w, 0)])
         rho += rho0 * gamma
         grad = gv
         support = sup
-        if dfsph:
-            wall_flux[i] = flux
-    density[i] = rho
-    wall_grad[i] = grad
-    wall_support[i] = support
-    if params.method == METHOD_WCSPH:
-        pressure[i] = tait_pressure(rho, rho0, params)
-    if dfsph:
-        factor[i] = dfsph_factor(grad_sum, grad2_sum, grad, rho0)
+        flux = fl
+    fp.density[i] = rho
+    walls.grad[i] = grad
+    walls.support[i] = support
+    walls.flux[i] = flux
     ratio = rho / rho0
     stripe_max(stats, F_RHO_MAX, tid, ratio)
     stripe_add(stats, F_COUNT, tid, 1.0)
@@ -317,105 +174,81 @@ def compute_density(
 def nonpressure_forces(
     params: FluidParams,
     colliders: Colliders,
-    order: wp.array[wp.int32],
-    neighbors: wp.array[wp.int32],
-    neighbor_count: wp.array[wp.int32],
-    x: wp.array[wp.vec3],
-    v: wp.array[wp.vec3],
-    mass: wp.array[float],
-    flags: wp.array[wp.int32],
-    world: wp.array[wp.int32],
-    rest_density: wp.array[float],
-    density: wp.array[float],
-    pressure: wp.array[float],
-    wall_support: wp.array[wp.vec3],
+    fp: FluidParticles,
+    nb: NeighborList,
+    walls: WallTerms,
+    wall_support: int,
     gravity: wp.array[wp.vec3],
     stats: wp.array[wp.float32],
     accel: wp.array[wp.vec3],
 ):
-    """Gravity and artificial viscosity (the PCISPH and DFSPH non-pressure acceleration); for DFSPH also the
-    wall's hydrostatic term of the last substep's pressure (WCSPH and PCISPH add it to their pressure force)."""
+    """Gravity and artificial viscosity (fluid and walls): the non-pressure acceleration of an iterative
+    method; with ``wall_support`` also the wall's hydrostatic term of the last substep's pressure (for a method
+    whose pressure solve does not carry it)."""
     tid = wp.tid()
-    i = order[tid]
-    if not is_fluid(flags, rest_density, i):
+    i = nb.order[tid]
+    if not fluid_at(fp, i):
         accel[i] = wp.vec3(0.0)
         return
-    w = world[i]
+    w = fp.world[i]
     a = gravity[wp.max(w, 0)]
     if params.viscosity == VISC_ARTIFICIAL:
-        xi = x[i]
-        vi = v[i]
-        rho_i = density[i]
-        n = neighbor_count.shape[0]
-        for k in range(neighbor_count[i]):
-            j = neighbors[k * n + i]
-            xij = xi - x[j]
-            a += artificial_viscosity_pair(params, xij, vi - v[j], rho_i, density[j], mass[j])
+        xi = fp.x[i]
+        vi = fp.v[i]
+        rho_i = fp.density[i]
+        n = nb.count.shape[0]
+        for k in range(nb.count[i]):
+            j = nb.ids[k * n + i]
+            a += artificial_viscosity(xi - fp.x[j], vi - fp.v[j], rho_i, fp.density[j], fp.mass[j], params.h,
+                                      params.spacing, params.alpha, params.c0, params.kernel)
     if colliders.viscous != 0:
-        a += wall_viscosity_accel(colliders, x[i], v[i], w, density[i], rest_density[i], params.h, params.spacing,
-                                  params.c0, params.kernel)
+        a += wall_viscosity_accel(colliders, fp.x[i], fp.v[i], w, fp.density[i], fp.rest_density[i], params.h,
+                                  params.spacing, params.c0, params.kernel)
     stripe_max(stats, F_AMAX, tid, wp.length(a))
-    if params.method == METHOD_DFSPH and params.boundary == BOUNDARY_PRESSURE:
-        a += wall_support_accel(pressure[i], density[i], rest_density[i], wall_support[i], gravity[wp.max(w, 0)],
-                                params.h)
+    if wall_support != 0 and params.wall_density != 0:
+        a += wall_support_accel(fp.pressure[i], fp.density[i], fp.rest_density[i], walls.support[i],
+                                gravity[wp.max(w, 0)], params.h)
     accel[i] = a
-
-
-@wp.func
-def artificial_viscosity_pair(
-    params: FluidParams, xij: wp.vec3, vij: wp.vec3, rho_i: float, rho_j: float, m_j: float
-) -> wp.vec3:
-    return artificial_viscosity(xij, vij, rho_i, rho_j, m_j, params.h, params.spacing, params.alpha, params.c0,
-                                params.kernel)
 
 
 @wp.kernel
 def advance_velocity(
-    flags: wp.array[wp.int32],
-    rest_density: wp.array[float],
+    fp: FluidParticles,
     stats: wp.array[wp.float32],
     accel: wp.array[wp.vec3],
     accel_p: wp.array[wp.vec3],
-    v: wp.array[wp.vec3],
     v_new: wp.array[wp.vec3],
 ):
     i = wp.tid()
-    if is_fluid(flags, rest_density, i):
-        v_new[i] = v[i] + stats[F_DT] * (accel[i] + accel_p[i])
+    if fluid_at(fp, i):
+        v_new[i] = fp.v[i] + stats[F_DT] * (accel[i] + accel_p[i])
     else:
-        v_new[i] = v[i]
+        v_new[i] = fp.v[i]
 
 
 @wp.kernel
 def xsph_smooth(
     params: FluidParams,
-    order: wp.array[wp.int32],
-    neighbors: wp.array[wp.int32],
-    neighbor_count: wp.array[wp.int32],
-    x: wp.array[wp.vec3],
+    fp: FluidParticles,
+    nb: NeighborList,
     v: wp.array[wp.vec3],
-    mass: wp.array[float],
-    flags: wp.array[wp.int32],
-    world: wp.array[wp.int32],
-    rest_density: wp.array[float],
-    density: wp.array[float],
     v_out: wp.array[wp.vec3],
 ):
     tid = wp.tid()
-    i = order[tid]
+    i = nb.order[tid]
     vi = v[i]
-    if not is_fluid(flags, rest_density, i):
+    if not fluid_at(fp, i):
         v_out[i] = vi
         return
-    xi = x[i]
-    rho_i = density[i]
+    xi = fp.x[i]
+    rho_i = fp.density[i]
     dv = wp.vec3(0.0)
-    n = neighbor_count.shape[0]
-    for k in range(neighbor_count[i]):
-        j = neighbors[k * n + i]
-        xij = xi - x[j]
+    n = nb.count.shape[0]
+    for k in range(nb.count[i]):
+        j = nb.ids[k * n + i]
+        xij = xi - fp.x[j]
         r2 = wp.dot(xij, xij)
-        dv += xsph_term(wp.sqrt(r2), vi - v[j], rho_i, density[j], mass[j], params.h, params.kernel)
+        dv += xsph_term(wp.sqrt(r2), vi - v[j], rho_i, fp.density[j], fp.mass[j], params.h, params.kernel)
     v_out[i] = vi + params.xsph_eps * dv
 
 
@@ -424,38 +257,34 @@ def advance_position(
     params: FluidParams,
     colliders: Colliders,
     body_q: wp.array[wp.transform],
-    rest_density: wp.array[float],
-    world: wp.array[wp.int32],
+    body_qd: wp.array[wp.spatial_vector],
+    fp: FluidParticles,
     accel: wp.array[wp.vec3],
     accel_p: wp.array[wp.vec3],
-    v_smoothed: wp.array[wp.vec3],
-    use_smoothed: int,
+    v_final: wp.array[wp.vec3],
+    use_final: int,
     status: wp.array[wp.int32],
     stats: wp.array[wp.float32],
-    flags: wp.array[wp.int32],
-    x: wp.array[wp.vec3],
-    v: wp.array[wp.vec3],
-    mass: wp.array[float],
-    body_qd: wp.array[wp.spatial_vector],
     wall_impulse: wp.array[wp.spatial_vector],
 ):
-    """Update velocities (``v + dt a``, or the XSPH-smoothed ones) and positions, keep particles out of
-    colliders, count the ones that leave the domain, and flag NaNs and speed blow-ups (a flagged substep
+    """Update velocities (``v + dt a``, or the method's or XSPH's final ones) and positions, keep particles out
+    of colliders, count the ones that leave the domain, and flag NaNs and speed blow-ups (a flagged substep
     writes nothing, so the state never holds NaNs). Also reduces the largest speed for the next CFL step.
 
     The last-resort wall contact takes out the particle's velocity into the nearest collider relative to the
-    collider's own velocity; on a body-attached collider the momentum it takes out goes to ``wall_impulse``
-    (per body, force part and torque about the COM), which two-way coupling hands to the body."""
+    collider's own velocity (reflecting it, for a reflecting boundary model); on a body-attached collider the
+    momentum it takes out goes to ``wall_impulse`` (per body, force part and torque about the COM), which
+    two-way coupling hands to the body."""
     i = wp.tid()
-    if not is_fluid(flags, rest_density, i) or diverged(status):
+    if not fluid_at(fp, i) or diverged(status):
         return
     dt = stats[F_DT]
     vi = wp.vec3(0.0)
-    if use_smoothed != 0:
-        vi = v_smoothed[i]
+    if use_final != 0:
+        vi = v_final[i]
     else:
-        vi = v[i] + dt * (accel[i] + accel_p[i])
-    xi = x[i] + dt * vi
+        vi = fp.v[i] + dt * (accel[i] + accel_p[i])
+    xi = fp.x[i] + dt * vi
     if not (vec_finite(xi) and vec_finite(vi)):
         flag_divergence(status, stats, S_NAN, 0.0)
         return
@@ -463,11 +292,9 @@ def advance_position(
     if speed > params.max_speed:
         flag_divergence(status, stats, S_SPEED, speed)
         return
-    gamma, grad, d_min, n, sup, k_min, flux = sample_colliders(colliders, body_q, body_qd, xi, world[i], params.h,
+    gamma, grad, d_min, n, sup, k_min, flux = sample_colliders(colliders, body_q, body_qd, xi, fp.world[i], params.h,
                                                                wp.vec3(0.0))
-    r = 0.25 * params.spacing
-    if params.boundary == BOUNDARY_SIMPLE:
-        r = 0.5 * params.spacing
+    r = params.contact_radius
     if d_min < r:
         xi += n * (r - d_min)
         b = int(-1)
@@ -480,39 +307,76 @@ def advance_position(
         vn = wp.dot(vrel, n)
         if vn < 0.0:
             v_before = vi
-            if params.boundary == BOUNDARY_SIMPLE:
+            if params.wall_reflect != 0:
                 vt = vrel - vn * n
                 vi = vw + vt * wp.sqrt(1.0 - params.absorption) - params.restitution * vn * n
             else:
                 vi = vi - vn * n
             if b >= 0:
-                f = mass[i] * (v_before - vi)  # the impulse the particle gives the body
+                f = fp.mass[i] * (v_before - vi)  # the impulse the particle gives the body
                 com = wp.transform_point(body_q[b], colliders.body_com[b])
                 wp.atomic_add(wall_impulse, b, wp.spatial_vector(f, wp.cross(xi - com, f)))
-    x[i] = xi
-    v[i] = vi
+    fp.x[i] = xi
+    fp.v[i] = vi
     stripe_max(stats, F_VMAX, i, wp.length(vi))
     if params.has_domain != 0:
         lo = params.domain_lower
         hi = params.domain_upper
         if xi[0] < lo[0] or xi[1] < lo[1] or xi[2] < lo[2] or xi[0] > hi[0] or xi[1] > hi[1] or xi[2] > hi[2]:
-            flags[i] = flags[i] & ~ACTIVE
+            fp.flags[i] = fp.flags[i] & ~ACTIVE
             lost = wp.atomic_add(status, S_LOST, 1) + 1
             if params.max_lost >= 0 and lost > params.max_lost:
                 flag_divergence(status, stats, S_ESCAPED, float(lost))
 
 
 @wp.kernel
+def accumulate_wall_reaction(
+    params: FluidParams,
+    colliders: Colliders,
+    body_q: wp.array[wp.transform],
+    fp: FluidParticles,
+    kappa: wp.array[float],
+    gravity: wp.array[wp.vec3],
+    status: wp.array[wp.int32],
+    stats: wp.array[wp.float32],
+    impulse: wp.array[wp.spatial_vector],
+):
+    """Add ``-m_i a_ik dt`` of every body shape ``k`` near fluid particle ``i`` to its body's impulse: ``a_ik``
+    is the wall's pressure acceleration ``-kappa_i rho0 grad gamma_k`` plus its hydrostatic term."""
+    i = wp.tid()
+    if not fluid_at(fp, i) or diverged(status):
+        return
+    dt = stats[F_DT]
+    xi = fp.x[i]
+    w = fp.world[i]
+    g = gravity[wp.max(w, 0)]
+    rho = fp.density[i]
+    p = fp.pressure[i]
+    rho0 = fp.rest_density[i]
+    mi = fp.mass[i]
+    ki = kappa[i]
+    for k in range(colliders.count):
+        b = colliders.body[k]
+        if b < 0:
+            continue
+        sw = colliders.world[k]
+        if sw >= 0 and sw != w:
+            continue
+        gs, gv, d, n, sup = collider_terms(colliders, k, body_q, xi, params.h, g)
+        if gs <= 0.0 and wp.length(sup) == 0.0:
+            continue
+        a = -ki * rho0 * gv + wall_support_accel(p, rho, rho0, sup, g, params.h)
+        f = -mi * a  # force of particle i on the body
+        com = wp.transform_point(body_q[b], colliders.body_com[b])
+        arm = (xi - d * n) - com
+        wp.atomic_add(impulse, b, wp.spatial_vector(f * dt, wp.cross(arm, f) * dt))
+
+
+@wp.kernel
 def interpolate_fields(
     params: FluidParams,
     grid: wp.uint64,
-    x: wp.array[wp.vec3],
-    mass: wp.array[float],
-    flags: wp.array[wp.int32],
-    world: wp.array[wp.int32],
-    rest_density: wp.array[float],
-    density: wp.array[float],
-    pressure: wp.array[float],
+    fp: FluidParticles,
     points: wp.array[wp.vec3],
     point_world: wp.array[wp.int32],
     out: wp.array[wp.vec3],
@@ -527,15 +391,15 @@ def interpolate_fields(
     query = wp.hash_grid_query(grid, grid_point(params, q, pw), params.h)
     j = int(0)
     while wp.hash_grid_query_next(query, j):
-        qj = q - x[j]
+        qj = q - fp.x[j]
         r2 = wp.dot(qj, qj)
         if r2 >= params.h * params.h:
             continue
-        if world[j] != pw:
+        if fp.world[j] != pw:
             continue
-        w = kernel_w(wp.sqrt(r2), params.h, params.kernel) * mass[j] / density[j]
-        num_p += w * pressure[j]
-        num_rho += w * density[j]
+        w = kernel_w(wp.sqrt(r2), params.h, params.kernel) * fp.mass[j] / fp.density[j]
+        num_p += w * fp.pressure[j]
+        num_rho += w * fp.density[j]
         den += w
     if den > 0.0:
         out[k] = wp.vec3(num_p / den, num_rho / den, den)
@@ -546,6 +410,10 @@ def interpolate_fields(
 class SolverSPH(SolverBase, CouplingInterface):
     """Smoothed-particle hydrodynamics for the fluid particles of a Newton :class:`~newton.Model`.
 
+    The pressure method (``config.method``) is a registered :class:`~sphere_newton.sph.methods.base.
+    PressureMethod`, the boundary model (``config.boundary``) a registered
+    :class:`~sphere_newton.sph.boundary_models.BoundaryModel`.
+
     Fluid particles are those with ``sph:rest_density > 0`` and ``ParticleFlags.ACTIVE``; other particles
     (cloth, proxies) are left to their own solvers. Register the attributes with
     :meth:`register_custom_attributes` before building, e.g. through
@@ -555,6 +423,17 @@ class SolverSPH(SolverBase, CouplingInterface):
     ``step(state_in, state_out, control, contacts, dt)`` advances exactly ``dt``: with
     ``config.adaptive_dt`` it takes as many CFL-limited substeps as needed (a device-side loop, so the step
     can be captured in a CUDA graph), otherwise one substep of ``dt``.
+
+    **Coupling interface.** A coupling (:mod:`sphere_newton.coupling`) may use exactly these, nothing else:
+
+    - :attr:`spacing`, :attr:`support_radius`, :attr:`speed_of_sound`, :attr:`config`, :attr:`rest_density`;
+    - :meth:`add_substep_hook`: ``before_advance(solver, view, body_q)`` / ``after_advance(...)`` in every
+      substep, ``view`` a :class:`~sphere_newton.sph.particles.ParticleView` of the particles being stepped;
+    - :attr:`substep_dt` (the substep's dt, one float on the device) and :attr:`status` (divergence flags:
+      ``diverged(status)`` in a kernel) for the hooks' kernels;
+    - :meth:`accumulate_wall_reaction` (inside ``before_advance``: the fluid's wall force on bodies) and
+      :attr:`wall_contact_impulse` / :meth:`reset_wall_contact_impulse` (the wall contact's share);
+    - :meth:`cfl_dt` (the last substep's CFL bound, host side) and :attr:`supports_two_way_rigid`.
 
     Args:
         model: The Newton model.
@@ -605,7 +484,8 @@ class SolverSPH(SolverBase, CouplingInterface):
             raise ValueError(f"support radius / spacing must be in [1, 6]; got {h:g} / {self.spacing:g} = "
                              f"{self.support_ratio:g} (SPHConfig.support_radius or sph:spacing)")
         kernel_id = KERNEL_IDS[config.kernel]
-        _, grad2 = lattice_sums(self.spacing, h, config.kernel)
+        method_cls = get_method(config.method)
+        self.boundary_model = get_boundary_model(config.boundary)
 
         # speed of sound: 10 x the free-fall speed over the fluid's height (plus the drop to the domain floor)
         gravity = model.gravity.numpy()[0] if model.gravity is not None else np.zeros(3)
@@ -633,7 +513,6 @@ class SolverSPH(SolverBase, CouplingInterface):
         self.speed_of_sound = c0
 
         p = FluidParams()
-        p.method = METHOD_IDS[config.method]
         p.kernel = kernel_id
         p.h = h
         p.spacing = self.spacing
@@ -642,7 +521,9 @@ class SolverSPH(SolverBase, CouplingInterface):
         p.viscosity = VISCOSITY_IDS[config.viscosity]
         p.alpha = config.viscosity_alpha
         p.xsph_eps = config.xsph_epsilon
-        p.boundary = BOUNDARY_IDS[config.boundary]
+        self.boundary_model.configure(p, self.spacing)
+        p.sound_cfl = 1 if method_cls.explicit else 0
+        p.iteration_cap = 0 if method_cls.explicit else 1
         p.restitution = config.restitution
         p.absorption = config.energy_absorption
         p.cfl = config.cfl
@@ -656,18 +537,6 @@ class SolverSPH(SolverBase, CouplingInterface):
         p.has_domain = 0 if self.domain is None else 1
         p.domain_lower = wp.vec3(*(self.domain[0] if self.domain else (0.0, 0.0, 0.0)))
         p.domain_upper = wp.vec3(*(self.domain[1] if self.domain else (0.0, 0.0, 0.0)))
-        p.pc_tolerance = config.pcisph_tolerance
-        p.pc_max_error = config.pcisph_max_error
-        p.pc_min_iter = config.pcisph_min_iterations
-        p.pc_max_iter = config.pcisph_max_iterations
-        p.pc_lattice_grad2 = grad2
-        p.df_tolerance = config.dfsph_tolerance
-        p.df_max_error = config.dfsph_max_error
-        p.df_min_iter = config.dfsph_min_iterations
-        p.df_max_iter = config.dfsph_max_iterations
-        p.df_div_tolerance = config.dfsph_divergence_tolerance
-        p.df_div_min_iter = config.dfsph_divergence_min_iterations
-        p.df_div_max_iter = config.dfsph_divergence_max_iterations
         p.iteration_target = config.iteration_target
         # each world at its own place in the neighbour grid: a lattice of pitch domain (or particle) extent
         if self.domain is not None:
@@ -692,45 +561,41 @@ class SolverSPH(SolverBase, CouplingInterface):
         )
         self._probe_search = None  # a HashGrid for sample(), made on first use
         # the density pass's neighbour list, neighbour k of particle i at [k * n + i] (coalesced over i)
-        self.neighbor_list = wp.zeros(m * p.max_neighbors, dtype=wp.int32, device=device)
-        self.neighbor_count = wp.zeros(m, dtype=wp.int32, device=device)
+        self.neighbor_list = NeighborList()
+        self.neighbor_list.order = self.neighbors.order
+        self.neighbor_list.ids = wp.zeros(m * p.max_neighbors, dtype=wp.int32, device=device)
+        self.neighbor_list.count = wp.zeros(m, dtype=wp.int32, device=device)
         self.accel = wp.zeros(m, dtype=wp.vec3, device=device)
-        self.accel_p = wp.zeros(m, dtype=wp.vec3, device=device)
+        self.accel_p = wp.zeros(m, dtype=wp.vec3, device=device)  # stays zero: for methods without one
         xsph = config.viscosity == "xsph"
         self.v_new = wp.zeros(m if xsph else 1, dtype=wp.vec3, device=device)
         self.v_smooth = wp.zeros(m, dtype=wp.vec3, device=device) if xsph else None
-        self.wall_grad = wp.zeros(m, dtype=wp.vec3, device=device)
-        self.wall_support = wp.zeros(m, dtype=wp.vec3, device=device)
+        self.walls = WallTerms()
+        self.walls.grad = wp.zeros(m, dtype=wp.vec3, device=device)
+        self.walls.support = wp.zeros(m, dtype=wp.vec3, device=device)
+        self.walls.flux = wp.zeros(m, dtype=float, device=device)  # moving walls: sum_k grad gamma_k . v_k
         self._no_bodies = wp.zeros(1, dtype=wp.transform, device=device)  # no allocation inside a step
         self._no_body_qd = wp.zeros(1, dtype=wp.spatial_vector, device=device)
-        self._body_qd = self._no_body_qd  # the stepped state's body twists (moving walls, wall contact), see step()
-        # DFSPH: sum_k grad gamma_k . v_wall over body-attached colliders (zero if there are none)
-        self.wall_flux = wp.zeros(m, dtype=float, device=device)
-        # momentum the wall contact of advance_position took out of particles on each body (summed until a
-        # coupling zeroes it: FluidRigidCoupling hands it to the bodies)
-        self.wall_impulse = wp.zeros(max(model.body_count, 1), dtype=wp.spatial_vector, device=device)
+        self.body_qd = self._no_body_qd  # the stepped state's body twists (moving walls, wall contact), see step()
+        self.wall_contact_impulse = wp.zeros(max(model.body_count, 1), dtype=wp.spatial_vector, device=device)
         status = np.zeros(STATUS_SIZE, np.int32)
         status[S_BAD_SUBSTEP] = NO_SUBSTEP
         self.status = wp.array(status, dtype=wp.int32, device=device)
         stats = np.zeros(STATS_SIZE * STRIPES, np.float32)
-        # the iteration-count cap starts at the WCSPH step (dfsph.adapt_dt_to_iterations)
+        # the iteration-count cap starts at the WCSPH step (methods.base.adapt_dt_to_iterations)
         stats[F_DT_ITER] = min(config.dt_max, config.cfl * self.spacing / c0)
         self.stats = wp.array(stats, dtype=wp.float32, device=device)
         self.status_cond = self.status[S_COND : S_COND + 1]
         self.status_pc_cond = self.status[S_PC_COND : S_PC_COND + 1]
-        self.pressure_solver = PCISPHPressure(self) if config.method == "pcisph" else None
-        dfsph = config.method == "dfsph"
-        self.dfsph_factor = wp.zeros(m if dfsph else 1, dtype=float, device=device)
-        self.dfsph = DFSPHSolver(self) if dfsph else None
-        if dfsph and not xsph:
-            self.v_new = wp.zeros(m, dtype=wp.vec3, device=device)  # DFSPH's predicted velocities v*
-        self._no_kappa = wp.zeros(1, dtype=float, device=device)
-        self.reorder = CellReorder(model, m if dfsph else 1) if config.neighbor_search != "hashgrid" else None
+        self.substep_dt = self.stats[F_DT : F_DT + 1]
+        """The current substep's dt [s], one float on the device (for coupling kernels)."""
+        self.method = method_cls(self, config.method_options)
+        """The pressure method (:mod:`sphere_newton.sph.methods`)."""
+        carried = len(self.method.carried)
+        self.reorder = CellReorder(model, carried) if config.neighbor_search != "hashgrid" else None
         self._steps = 0
         self.substep_hooks: list = []
-        """Coupling hooks (e.g. :mod:`sphere_newton.coupling`): objects with ``before_advance(solver, view,
-        body_q)`` and ``after_advance(solver, view, body_q)``, called in every substep just before and just
-        after positions are advanced (the substep's ``dt`` is ``stats[F_DT]`` on the device)."""
+        """Coupling hooks (:meth:`add_substep_hook`)."""
         self.fixed_substeps: int | None = None
         """If set, ``step`` runs exactly this many equal substeps, unrolled, instead of the device loop.
         Needed to capture a step in a CUDA graph with Warp 1.19, which cannot rebuild a ``HashGrid`` inside
@@ -741,7 +606,8 @@ class SolverSPH(SolverBase, CouplingInterface):
     @classmethod
     def register_custom_attributes(cls, builder: newton.ModelBuilder) -> None:
         """Declare the ``sph`` namespace: per-particle ``rest_density`` [kg/m^3] (0 = not a fluid particle),
-        ``support_radius`` [m] and ``spacing`` [m] (the lattice spacing the particle was built at) on the model, ``density`` and ``pressure`` [Pa] on the state, the per-shape
+        ``support_radius`` [m] and ``spacing`` [m] (the lattice spacing the particle was built at) on the model,
+        ``density`` and ``pressure`` [Pa] on the state, the per-shape
         ``container`` flag (1 = the fluid lives inside this shape) and ``wall_viscosity``: the artificial-viscosity
         coefficient of the shape's wall (boundary.py; per local axis for a box container's faces, x for a plane;
         0 = free-slip)."""
@@ -783,7 +649,7 @@ class SolverSPH(SolverBase, CouplingInterface):
             wp.copy(state_out.particle_q, state_in.particle_q)
             wp.copy(state_out.particle_qd, state_in.particle_qd)
         body_q = state_in.body_q if state_in.body_q is not None else self._no_bodies
-        self._body_qd = state_in.body_qd if state_in.body_qd is not None else self._no_body_qd
+        self.body_qd = state_in.body_qd if state_in.body_qd is not None else self._no_body_qd
         wp.launch(begin_step, dim=1, inputs=[float(dt), self.status, self.stats], device=device)
         # the largest speed for the first substep's CFL step; later substeps get it from advance_position
         wp.launch(reduce_speed, dim=model.particle_count,
@@ -806,117 +672,97 @@ class SolverSPH(SolverBase, CouplingInterface):
     def _state_view(self, state: newton.State) -> ParticleView:
         """The state's and model's own arrays (what the step reads and writes without reordering)."""
         model = self.model
-        kd = self.dfsph.kappa_density if self.dfsph is not None else self._no_kappa
-        kv = self.dfsph.kappa_divergence if self.dfsph is not None else self._no_kappa
         return ParticleView(state.particle_q, state.particle_qd, state.sph.density, state.sph.pressure,
-                            model.particle_mass, model.particle_flags, model.particle_world, self.rest_density, kd, kv)
+                            model.particle_mass, model.particle_flags, model.particle_world, self.rest_density,
+                            carried=list(self.method.carried))
 
     def _substep(self, view: ParticleView, body_q: wp.array, dt: float, fixed_left: int = 0) -> None:
+        """The shared pipeline: CFL step, neighbours, densities, then the method's part (see
+        :class:`~sphere_newton.sph.methods.base.PressureMethod`), XSPH, the hooks and the position update."""
         model = self.model
         device = model.device
         n = model.particle_count
-        x, v = view.x, view.v
-        density, pressure = view.density, view.pressure
-        p, c = self.params, self.colliders
-        flags, world, mass, rest_density = view.flags, view.world, view.mass, view.rest_density
+        p = self.params
+        method = self.method
         launch_fold(self.stats)
         wp.launch(choose_dt, dim=1, inputs=[p, dt, self.gravity_magnitude, fixed_left, self.status, self.stats],
                   device=device)
         # from here on a particle's world is its neighbour-grid tag (its world if it is active fluid)
-        world = self.neighbors.build(p, x, flags, rest_density, world)
-        view = dataclasses.replace(view, tag=world)
-        grid = self.neighbors.grid_id
+        tag = self.neighbors.build(p, view.x, view.flags, view.rest_density, view.world)
+        view = ParticleView(view.x, view.v, view.density, view.pressure, view.mass, view.flags, view.world,
+                            view.rest_density, carried=view.carried, tag=tag)
         wp.launch(
             compute_density, dim=n,
-            inputs=[p, c, body_q, grid, self.neighbors.cells, self.neighbors.order, x, mass, flags, world, rest_density,
-                    self.status, self.stats, density,
-                    pressure, self.wall_grad, model.gravity, self.wall_support, self.dfsph_factor, self.neighbor_list,
-                    self.neighbor_count, self._body_qd, self.wall_flux],
+            inputs=[p, self.colliders, body_q, self.body_qd, self.neighbors.grid_id, self.neighbors.cells,
+                    view.fluid(), self.neighbor_list, self.walls, model.gravity, self.status, self.stats],
             device=device,
         )
-        if self.dfsph is not None:
-            self._dfsph_substep(view, body_q)
-            return
-        if self.config.method == "wcsph":
-            wp.launch(
-                wcsph_forces, dim=n,
-                inputs=[p, self.colliders, self.neighbors.order, self.neighbor_list, self.neighbor_count,
-                        x, v, mass, flags, world, rest_density, density, pressure, self.wall_grad,
-                        self.wall_support, model.gravity, self.stats, self.accel],
-                device=device,
-            )
-            accel_p = self.accel_p  # stays zero: WCSPH's pressure force is part of accel
-        else:
-            wp.launch(
-                nonpressure_forces, dim=n,
-                inputs=[p, self.colliders, self.neighbors.order, self.neighbor_list, self.neighbor_count,
-                        x, v, mass, flags, world, rest_density, density, pressure, self.wall_support,
-                    model.gravity, self.stats,
-                        self.accel],
-                device=device,
-            )
-            accel_p = self.pressure_solver.solve(view, body_q)
-        use_smoothed = 0
+        method.prepare(view, body_q)
+        method.forces(view, body_q)
+        accel_p, v_final = method.solve(view, body_q)
+        if accel_p is None:
+            accel_p = self.accel_p
         if self.v_smooth is not None:
-            wp.launch(advance_velocity, dim=n,
-                      inputs=[flags, rest_density, self.stats, self.accel, accel_p, v, self.v_new], device=device)
-            wp.launch(xsph_smooth, dim=n,
-                      inputs=[p, self.neighbors.order, self.neighbor_list, self.neighbor_count,
-                              x, self.v_new, mass, flags, world, rest_density, density, self.v_smooth],
+            if v_final is None:
+                self.advance_velocity(view, self.accel, accel_p, self.v_new)
+                v_final = self.v_new
+            wp.launch(xsph_smooth, dim=n, inputs=[p, view.fluid(), self.neighbor_list, v_final, self.v_smooth],
                       device=device)
-            use_smoothed = 1
-        v_smoothed = self.v_smooth if use_smoothed else self.v_new
+            v_final = self.v_smooth
         for hook in self.substep_hooks:
             hook.before_advance(self, view, body_q)
+        method.finish(view, body_q)
         wp.launch(
             advance_position, dim=n,
-            inputs=[p, c, body_q, rest_density, world, self.accel, accel_p, v_smoothed, use_smoothed,
-                    self.status, self.stats, flags, x, v, mass, self._body_qd, self.wall_impulse],
+            inputs=[p, self.colliders, body_q, self.body_qd, view.fluid(), self.accel, accel_p,
+                    v_final if v_final is not None else self.accel, 1 if v_final is not None else 0,
+                    self.status, self.stats, self.wall_contact_impulse],
             device=device,
         )
         for hook in self.substep_hooks:
             hook.after_advance(self, view, body_q)
 
-    def _dfsph_substep(self, view: ParticleView, body_q: wp.array) -> None:
-        """DFSPH after the densities: divergence solve on v, non-pressure forces, v* = v + dt a, density solve
-        on v*, then positions from v* (XSPH-smoothed if asked)."""
-        model = self.model
-        device = model.device
-        n = model.particle_count
-        x, v = view.x, view.v
-        density, pressure = view.density, view.pressure
-        p = self.params
-        flags, world, mass, rest_density = view.flags, view.tag, view.mass, view.rest_density
-        self.dfsph.correct_divergence(view)
-        wp.launch(
-            nonpressure_forces, dim=n,
-            inputs=[p, self.colliders, self.neighbors.order, self.neighbor_list, self.neighbor_count,
-                    x, v, mass, flags, world, rest_density, density, pressure, self.wall_support,
-                    model.gravity, self.stats,
-                    self.accel],
-            device=device,
-        )
-        wp.launch(advance_velocity, dim=n,
-                  inputs=[flags, rest_density, self.stats, self.accel, self.accel_p, v, self.v_new], device=device)
-        self.dfsph.correct_density(view, self.v_new)
-        v_final = self.v_new
-        if self.v_smooth is not None:
-            wp.launch(xsph_smooth, dim=n,
-                      inputs=[p, self.neighbors.order, self.neighbor_list, self.neighbor_count,
-                              x, self.v_new, mass, flags, world, rest_density, density, self.v_smooth],
-                      device=device)
-            v_final = self.v_smooth
-        for hook in self.substep_hooks:  # view.pressure still holds what nonpressure_forces read
-            hook.before_advance(self, view, body_q)
-        self.dfsph.pressure(view)
-        wp.launch(
-            advance_position, dim=n,
-            inputs=[p, self.colliders, body_q, rest_density, world, self.accel, self.accel_p, v_final, 1,
-                    self.status, self.stats, flags, x, v, mass, self._body_qd, self.wall_impulse],
-            device=device,
-        )
-        for hook in self.substep_hooks:
-            hook.after_advance(self, view, body_q)
+    # ------------------------------------------------------------------ shared steps for the methods
+    def nonpressure_forces(self, view: ParticleView, wall_support: bool = False) -> None:
+        """Gravity and viscosity into :attr:`accel` (``wall_support``: plus the wall's hydrostatic term of the
+        last substep's pressure)."""
+        wp.launch(nonpressure_forces, dim=self.model.particle_count,
+                  inputs=[self.params, self.colliders, view.fluid(), self.neighbor_list, self.walls,
+                          1 if wall_support else 0, self.model.gravity, self.stats, self.accel],
+                  device=self.model.device)
+
+    def advance_velocity(self, view: ParticleView, accel: wp.array, accel_p: wp.array, out: wp.array) -> None:
+        """``out = v + dt (accel + accel_p)`` for the fluid particles of ``view``."""
+        wp.launch(advance_velocity, dim=self.model.particle_count,
+                  inputs=[view.fluid(), self.stats, accel, accel_p, out], device=self.model.device)
+
+    # ------------------------------------------------------------------ coupling interface
+    def add_substep_hook(self, hook) -> None:
+        """Run ``hook.before_advance(solver, view, body_q)`` and ``hook.after_advance(solver, view, body_q)`` in
+        every substep, just before and just after positions advance."""
+        self.substep_hooks.append(hook)
+
+    @property
+    def supports_two_way_rigid(self) -> bool:
+        """The method and the boundary model give the wall reaction two-way rigid coupling needs."""
+        return bool(self.method.two_way_rigid and self.boundary_model.two_way)
+
+    def accumulate_wall_reaction(self, view: ParticleView, body_q: wp.array, impulse: wp.array) -> None:
+        """Inside a substep hook's ``before_advance``: add the impulse the fluid's wall force gives each body in
+        this substep (``-m_i a_ik dt`` of every body shape ``k`` near particle ``i``; force at the wall point,
+        torque about the body's COM) to ``impulse`` (one spatial vector per body)."""
+        if not self.supports_two_way_rigid:
+            raise ValueError(f"SPHConfig.method {self.config.method!r} with boundary {self.config.boundary!r} "
+                             "gives no wall reaction for two-way rigid coupling")
+        kappa = self.method.wall_pressure_factor(view)
+        wp.launch(accumulate_wall_reaction, dim=self.model.particle_count,
+                  inputs=[self.params, self.colliders, body_q, view.fluid(), kappa, self.model.gravity,
+                          self.status, self.stats, impulse], device=self.model.device)
+
+    def reset_wall_contact_impulse(self) -> None:
+        """Zero :attr:`wall_contact_impulse`: the momentum the last-resort wall contact took out of particles on
+        each body since the last reset (a coupling hands it to the bodies)."""
+        self.wall_contact_impulse.zero_()
 
     def sample(self, state: newton.State, points, world: int = 0) -> np.ndarray:
         """Probe the fluid at ``points`` (N x 3, in ``world``): Shepard-interpolated pressure [Pa] and density
@@ -933,12 +779,11 @@ class SolverSPH(SolverBase, CouplingInterface):
             self._probe_search = NeighborSearch(model, self.support_radius)
         tag = self._probe_search.build(self.params, state.particle_q, model.particle_flags, self.rest_density,
                                        model.particle_world)
-        wp.launch(
-            interpolate_fields, dim=pts.shape[0],
-            inputs=[self.params, self._probe_search.grid_id, state.particle_q, model.particle_mass,
-                    model.particle_flags, tag, self.rest_density, state.sph.density, state.sph.pressure, pts, pw, out],
-            device=device,
-        )
+        view = ParticleView(state.particle_q, state.particle_qd, state.sph.density, state.sph.pressure,
+                            model.particle_mass, model.particle_flags, model.particle_world, self.rest_density,
+                            tag=tag)
+        wp.launch(interpolate_fields, dim=pts.shape[0],
+                  inputs=[self.params, self._probe_search.grid_id, view.fluid(), pts, pw, out], device=device)
         return out.numpy()
 
     # ------------------------------------------------------------------ diagnostics
@@ -1016,31 +861,21 @@ class SolverSPH(SolverBase, CouplingInterface):
         self.stats.assign(stats.reshape(-1))
 
     def save_particle_state(self) -> list:
-        """Device copies of the per-particle state the solver carries from step to step (DFSPH's warm-start
-        pressure coefficients; nothing for WCSPH and PCISPH), for :meth:`restore_particle_state`: rolling a
-        model back to a saved ``State`` then repeats the steps exactly."""
-        if self.dfsph is None:
-            return []
-        return [wp.clone(self.dfsph.kappa_density), wp.clone(self.dfsph.kappa_divergence)]
+        """Device copies of the per-particle state the pressure method carries from step to step (warm
+        starts; nothing for WCSPH and PCISPH), for :meth:`restore_particle_state`: rolling a model back to a
+        saved ``State`` then repeats the steps exactly."""
+        return [wp.clone(a) for a in self.method.carried]
 
     def restore_particle_state(self, saved: list) -> None:
         """Put back what :meth:`save_particle_state` returned."""
-        if self.dfsph is None:
-            return
-        wp.copy(self.dfsph.kappa_density, saved[0])
-        wp.copy(self.dfsph.kappa_divergence, saved[1])
+        for dst, src in zip(self.method.carried, saved, strict=True):
+            wp.copy(dst, src)
 
     def reset_particles(self, mask) -> None:
-        """Forget the per-particle warm-start state (DFSPH's pressure coefficients) of the particles where
-        ``mask`` (host array, one entry per model particle) is non-zero, as for freshly built particles: for
-        resetting some worlds of a batched model. Host side."""
-        if self.dfsph is None:
-            return
-        keep = np.asarray(mask).reshape(-1) == 0
-        for arr in (self.dfsph.kappa_density, self.dfsph.kappa_divergence):
-            a = arr.numpy()
-            a[: len(keep)] *= keep
-            arr.assign(a)
+        """Forget the carried per-particle state (warm starts) of the particles where ``mask`` (host array, one
+        entry per model particle) is non-zero, as for freshly built particles: for resetting some worlds of a
+        batched model. Host side."""
+        self.method.reset(np.asarray(mask).reshape(-1) == 0)
 
     def _container_domain(self, model: newton.Model, margin: float):
         """Union of the container shapes' bounding boxes, grown by ``margin`` (None if there are none)."""

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from .kernels import kernel_grad, kernel_w
+from .smoothing import kernel_grad, kernel_w
 
 VISC_ARTIFICIAL = wp.constant(0)
 VISCOSITY_IDS = {"artificial": 0, "xsph": 1, "none": 2}

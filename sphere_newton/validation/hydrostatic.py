@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 
 from ..scene.scenes import make_scene
+from ..sph.methods import all_methods, get_method
 from .timing import StepTimer
 
-# pass thresholds per method (issue #2): density error mean, pressure relative L2
-THRESHOLDS = {"wcsph": {"density_error_mean": 0.01}, "pcisph": {"density_error_mean": 0.001},
-              "dfsph": {"density_error_mean": 0.001}}
+# pass thresholds per method (issue #2): density error mean (the method's own), pressure relative L2
+THRESHOLDS = {m.name: {"density_error_mean": m.hydrostatic_tolerance} for m in all_methods()}
 PRESSURE_L2_MAX = 0.05
 
 
@@ -32,12 +32,8 @@ def validate_hydrostatic(
     has the mean step ``dt_mean`` and ``seconds_per_sim_second``, the wall-clock cost of the steps (first
     frame, with any kernel loading, excluded).
     """
-    if method == "pcisph":
-        config.setdefault("dt_max", 2.0e-3)
-        config.setdefault("pcisph_tolerance", 5.0e-4)
-    if method == "dfsph" and fixed_dt is None:
-        # at rest the CFL bound is loose: take the largest step (dt_max), not the iteration-count optimum
-        config.setdefault("iteration_target", 0)
+    for key, value in get_method(method).validation_overrides.items():
+        config.setdefault(key, value)
     scene = make_scene("hydrostatic", particles=particles, method=method, device=device, fixed_dt=fixed_dt, **config)
     timer = StepTimer(scene)
     stepper = scene.stepper

@@ -1,0 +1,74 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Boundary models: how the fluid feels its colliders, behind one small interface and one registry.
+
+A model is a :class:`BoundaryModel` subclass with a name, registered in :data:`BOUNDARY_MODELS`. It tells
+the shared fluid kernels what to do through traits set on :class:`~sphere_newton.sph.params.FluidParams`
+(:meth:`BoundaryModel.configure`), never through its name:
+
+- ``wall_density``: the density pass adds the wall's share of the kernel support (the wall integral of
+  :mod:`sphere_newton.sph.boundary`) and the pressure methods push off it (``grad gamma``, the hydrostatic
+  wall term); without it the wall is felt only through the contact below;
+- ``wall_reflect``: the last-resort wall contact reflects the normal velocity with ``SPHConfig.restitution``
+  and absorbs ``SPHConfig.energy_absorption`` of the tangential energy (the seed's model) instead of only
+  removing the velocity into the wall;
+- ``contact_radius``: the distance from a wall (in particle spacings) below which that contact acts;
+- ``two_way``: the model gives the equal and opposite wall force that two-way rigid coupling needs.
+
+A model whose wall terms need other device data than the colliders' signed distances (a volume map, boundary
+particles) adds its sampler to ``boundary.sample_colliders``' callers through a new trait in the same way.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+
+class BoundaryModel:
+    """Interface of a fluid boundary model (see the module docstring)."""
+
+    name: ClassVar[str]
+    description: ClassVar[str]
+    wall_density: ClassVar[bool]
+    wall_reflect: ClassVar[bool]
+    contact_radius: ClassVar[float]  # in particle spacings
+    two_way: ClassVar[bool]
+
+    def configure(self, params, spacing: float) -> None:
+        """Set this model's traits on the solver's :class:`~sphere_newton.sph.params.FluidParams`."""
+        params.wall_density = 1 if self.wall_density else 0
+        params.wall_reflect = 1 if self.wall_reflect else 0
+        params.contact_radius = self.contact_radius * spacing
+
+
+class PressureBoundary(BoundaryModel):
+    name = "pressure"
+    description = ("walls as a continuum of rest density: wall integral density, its exact pressure gradient "
+                   "and the hydrostatic wall term, so walls carry the correct load")
+    wall_density = True
+    wall_reflect = False
+    contact_radius = 0.25
+    two_way = True
+
+
+class SimpleBoundary(BoundaryModel):
+    name = "simple"
+    description = "the seed's: reflect with restitution and absorb energy at a wall hit"
+    wall_density = False
+    wall_reflect = True
+    contact_radius = 0.5
+    two_way = False
+
+
+BOUNDARY_MODELS: dict[str, type[BoundaryModel]] = {
+    PressureBoundary.name: PressureBoundary,
+    SimpleBoundary.name: SimpleBoundary,
+}
+"""Registered boundary models by ``SPHConfig.boundary`` name."""
+
+
+def get_boundary_model(name: str) -> BoundaryModel:
+    """The boundary model registered as ``name`` (``ValueError`` naming the field otherwise)."""
+    cls = BOUNDARY_MODELS.get(name)
+    if cls is None:
+        raise ValueError(f"SPHConfig.boundary must be one of {', '.join(BOUNDARY_MODELS)}; got {name!r}")
+    return cls()
