@@ -490,6 +490,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
                   flush=True)
 
         runs = stability_study(args.cases, args.methods, args.device, particles, progress)
+        # keep the ladders of the cases and methods not re-run (one method can be added to the map)
+        previous = out / "stability.json"
+        if previous.exists():
+            done = {(r["case"], r["method"]) for r in runs}
+            runs = [r for r in json.loads(previous.read_text())["runs"] if (r["case"], r["method"]) not in done] + runs
         rows = summarize(runs)
         cols = ["case", "method", "particles", "largest_stable_dt", "dt_vs_wcsph", "error_at_largest", "failed_dt",
                 "failure", "detection"]
@@ -522,11 +527,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         report.write_json(out / "accuracy_partial.json", done)  # what a cut-off run leaves
 
     records = accuracy_sweep(args.device, args.cases, args.methods, resolutions, progress)
-    # keep the points other machines measured (the chart holds CPU and GPU runs side by side)
+    # keep the points other machines, cases or methods measured (the chart holds CPU and GPU runs side by side)
     previous = out / "accuracy.json"
-    cards = {r["card"] for r in records}
+    done = {(r["card"], r["case"], r["method"]) for r in records}
     if previous.exists():
-        kept = [r for r in json.loads(previous.read_text()) if r["card"] not in cards]
+        kept = [r for r in json.loads(previous.read_text()) if (r["card"], r["case"], r["method"]) not in done]
         records = kept + records
     mark_pareto(records)
     cmd = "sphere-newton bench accuracy" + (f" --device {args.device}" if args.device else "")

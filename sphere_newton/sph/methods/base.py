@@ -118,6 +118,21 @@ def check_iterations(
         status[S_PC_COND] = 0
 
 
+@wp.func
+def density_rate(params: FluidParams, fp: FluidParticles, nb: NeighborList, walls: WallTerms, v: wp.array[wp.vec3],
+                 i: int) -> float:
+    """``Drho_i/Dt = sum_j m_j (v_i - v_j) . grad W_ij + rho0 (grad gamma_i . v_i - flux_i)`` under the
+    velocities ``v`` (relative to the walls', moving ones through their flux)."""
+    xi = fp.x[i]
+    vi = v[i]
+    rate = fp.rest_density[i] * (wp.dot(walls.grad[i], vi) - walls.flux[i])
+    n = nb.count.shape[0]
+    for k in range(nb.count[i]):
+        j = nb.ids[k * n + i]
+        rate += fp.mass[j] * wp.dot(vi - v[j], kernel_grad(xi - fp.x[j], params.h, params.kernel))
+    return rate
+
+
 @wp.kernel
 def pressure_response(
     params: FluidParams, fp: FluidParticles, nb: NeighborList, walls: WallTerms, factor: wp.array[float]

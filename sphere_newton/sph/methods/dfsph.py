@@ -47,7 +47,15 @@ from ..diagnostics import (
 from ..params import FluidParams
 from ..particles import FluidParticles, NeighborList, WallTerms, fluid_at
 from ..smoothing import kernel_grad
-from .base import IterativeOptions, PressureMethod, begin_iterations, check_iterations, pressure_response, stop_rule
+from .base import (
+    IterativeOptions,
+    PressureMethod,
+    begin_iterations,
+    check_iterations,
+    density_rate,
+    pressure_response,
+    stop_rule,
+)
 
 DENSITY_SOLVE = wp.constant(0)
 DIVERGENCE_SOLVE = wp.constant(1)
@@ -131,15 +139,8 @@ def dfsph_error(
     if not fluid_at(fp, i):
         kappa[i] = 0.0
         return
-    xi = fp.x[i]
-    vi = v[i]
     rho0 = fp.rest_density[i]
-    rate = rho0 * (wp.dot(walls.grad[i], vi) - walls.flux[i])
-    n = nb.count.shape[0]
-    for k in range(nb.count[i]):
-        j = nb.ids[k * n + i]
-        xij = xi - fp.x[j]
-        rate += fp.mass[j] * wp.dot(vi - v[j], kernel_grad(xij, params.h, params.kernel))
+    rate = density_rate(params, fp, nb, walls, v, i)
     dt = stats[F_DT]
     rho = fp.density[i]
     old = kappa_sum[i]

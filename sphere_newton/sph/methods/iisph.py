@@ -29,7 +29,15 @@ from ..diagnostics import F_DT, F_ERR_MAX, F_ERR_MEAN, F_ERR_SUM, S_ITER, S_ITER
 from ..params import FluidParams, wall_support_accel
 from ..particles import FluidParticles, NeighborList, WallTerms, fluid_at
 from ..smoothing import kernel_grad
-from .base import IterativeOptions, PressureMethod, begin_iterations, check_iterations, pressure_response, stop_rule
+from .base import (
+    IterativeOptions,
+    PressureMethod,
+    begin_iterations,
+    check_iterations,
+    density_rate,
+    pressure_response,
+    stop_rule,
+)
 
 
 @dataclass(frozen=True)
@@ -65,15 +73,8 @@ def iisph_begin(
         pressure[i] = 0.0
         source[i] = 0.0
         return
-    xi = fp.x[i]
-    vi = v_adv[i]
-    rho0 = fp.rest_density[i]
-    rate = rho0 * (wp.dot(walls.grad[i], vi) - walls.flux[i])
-    n = nb.count.shape[0]
-    for k in range(nb.count[i]):
-        j = nb.ids[k * n + i]
-        rate += fp.mass[j] * wp.dot(vi - v_adv[j], kernel_grad(xi - fp.x[j], params.h, params.kernel))
-    source[i] = rho0 - (fp.density[i] + stats[F_DT] * rate)
+    rate = density_rate(params, fp, nb, walls, v_adv, i)
+    source[i] = fp.rest_density[i] - (fp.density[i] + stats[F_DT] * rate)
     pressure[i] = warm_start * pressure[i]
 
 
