@@ -46,7 +46,7 @@ def _free_flying_model():
     return model, body, fluid_ids, cloth_ids
 
 
-@pytest.mark.parametrize("method", ["wcsph", "dfsph"])
+@pytest.mark.parametrize("method", ["wcsph", "dfsph", "iisph"])
 def test_momentum_exchange_is_equal_and_opposite(method):
     """Fluid + cloth + body momentum is conserved (no external force) to 1% of what was exchanged: the body
     gets the reaction of WCSPH's explicit wall force, or of DFSPH's two velocity solves."""

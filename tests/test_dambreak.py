@@ -15,7 +15,7 @@ def _result(method):
     return _RESULTS[method]
 
 
-@pytest.mark.parametrize("method", ["wcsph", "pcisph", "dfsph"])
+@pytest.mark.parametrize("method", ["wcsph", "pcisph", "dfsph", "iisph"])
 def test_dambreak_surge_front(method):
     r = _result(method)
     assert r["surge_front_error_mean"] <= 0.05, r["surge_front_error_mean"]  # 4.0% at 2048 (validation.md)
