@@ -6,6 +6,7 @@ import importlib.metadata
 import re
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import gymnasium as gym
@@ -43,7 +44,14 @@ def test_registration_and_fresh_make():
 @pytest.mark.parametrize("task", TASKS)
 def test_check_env(task):
     env = gym.make(f"SPHere/{task}-v0", obs_mode="state+points", device=DEVICE, render_mode="rgb_array")
-    check_env(env.unwrapped, skip_render_check=True)
+    space = env.observation_space["state"]
+    assert np.all(np.isfinite(space.low)) and np.all(np.isfinite(space.high))  # bounded by the task's geometry
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # check_env warns about unbounded Box spaces (and anything else)
+        check_env(env.unwrapped, skip_render_check=True)
+    t = env.unwrapped.task
+    raw = t.state_obs(t.measure())[0]  # unclipped, at the start: inside the bounds by construction
+    assert np.all(raw >= space.low - 1e-6) and np.all(raw <= space.high + 1e-6), (raw, space)
     obs, info = env.reset(seed=3)
     assert set(obs) == {"state", "points"}
     assert obs["state"].shape == (env.unwrapped.task.state_dim,) and obs["points"].shape == (64, 3)
@@ -56,6 +64,64 @@ def test_check_env(task):
     assert img.shape == (240, 320, 3) and img.dtype == np.uint8
     assert np.any(np.any(img != np.asarray(BACKGROUND, np.uint8), axis=-1))  # something drawn
     env.close()
+
+
+def test_spec_time_limit_is_the_env_limit():
+    """The spec's max_episode_steps is the env's own limit: gym.make's TimeLimit and the env truncate at the same
+    step, once; make_vec hands the limit to the vector env (which has no TimeLimit wrapper)."""
+    for name in TASKS:
+        spec = gym.spec(f"SPHere/{name}-v0")
+        assert spec.max_episode_steps == sphere_envs.TASKS[name].max_steps
+    env = gym.make("SPHere/Pour-v0", device=DEVICE)
+    assert env.spec.max_episode_steps == env.unwrapped.task.max_steps == 60
+    assert [w for w in _wrappers(env) if isinstance(w, gym.wrappers.TimeLimit)]
+    # the interplay at a short limit: the env (3 steps) and a TimeLimit of 3 end the episode together; a longer
+    # TimeLimit never fires first; a shorter one ends it early (the env then wants a reset, as after its own)
+    zero = np.zeros(3, np.float32)
+    for limit, wrapper, end in ((3, 3, 3), (3, 5, 3), (3, 2, 2)):
+        env = gym.wrappers.TimeLimit(SPHereEnv("Pour", device=DEVICE, max_episode_steps=limit), wrapper)
+        env.reset(seed=0)
+        flags = [env.step(zero)[3] for _ in range(end)]
+        assert flags == [False] * (end - 1) + [True], (limit, wrapper, flags)
+        env.reset(seed=0)
+        assert env.step(zero)[3] is False  # the counters restart together
+    venv = gym.make_vec("SPHere/Pour-v0", num_envs=2, vectorization_mode="vector_entry_point", device=DEVICE)
+    assert venv.unwrapped.task.max_steps == 60
+    venv = gym.make_vec("SPHere/Pour-v0", num_envs=2, vectorization_mode="vector_entry_point", device=DEVICE,
+                        max_episode_steps=7)
+    assert venv.unwrapped.task.max_steps == 7
+    with pytest.raises(ValueError, match="max_episode_steps"):
+        SPHereVectorEnv("Pour", num_envs=1, device=DEVICE, max_episode_steps=0)
+
+
+def _wrappers(env):
+    while isinstance(env, gym.Wrapper):
+        yield env
+        env = env.env
+
+
+def test_observations_on_the_device():
+    """obs_backend="warp" / "torch": the same observations as arrays on the env's device (torch via
+    wp.to_torch, sharing the Warp array's memory)."""
+    import warp as wp
+
+    ref = SPHereVectorEnv("ClothCatch", num_envs=2, obs_mode="state+points", device=DEVICE)
+    dev = SPHereVectorEnv("ClothCatch", num_envs=2, obs_mode="state+points", device=DEVICE, obs_backend="warp")
+    a = np.random.default_rng(0).uniform(-1, 1, (2, 12)).astype(np.float32)
+    for o_ref, o in ((ref.reset(seed=4)[0], dev.reset(seed=4)[0]), (ref.step(a)[0], dev.step(a)[0])):
+        assert isinstance(o["state"], wp.array) and o["points"].device == wp.get_device(DEVICE)
+        assert o["points"].shape == (2, 64, 3)
+        np.testing.assert_array_equal(o["state"].numpy(), o_ref["state"])
+        np.testing.assert_array_equal(o["points"].numpy(), o_ref["points"])
+    torch = pytest.importorskip("torch")
+    tv = SPHereVectorEnv("ClothCatch", num_envs=2, obs_mode="state+points", device=DEVICE, obs_backend="torch")
+    o, o_ref = tv.reset(seed=4)[0], ref.reset(seed=4)[0]
+    assert isinstance(o["points"], torch.Tensor) and o["points"].shape == (2, 64, 3)
+    assert o["state"].device.type == "cpu" and o["state"].dtype == torch.float32
+    np.testing.assert_array_equal(o["state"].numpy(), o_ref["state"])
+    np.testing.assert_array_equal(o["points"].numpy(), o_ref["points"])
+    with pytest.raises(ValueError, match="obs_backend"):
+        SPHereVectorEnv("Pour", num_envs=1, device=DEVICE, obs_backend="jax")
 
 
 def _run(env, actions):

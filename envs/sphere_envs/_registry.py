@@ -14,6 +14,9 @@ NAMESPACE = "SPHere"
 TASK_NAMES = ("ClothCatch", "ClothTransport", "Pour")
 ENTRY_POINT = "sphere_envs.env:SPHereEnv"
 VECTOR_ENTRY_POINT = "sphere_envs.env:SPHereVectorEnv"
+# each task's episode limit in control steps, its ``Task.max_steps`` (tests/test_envs_registration.py checks they
+# agree): the spec's ``max_episode_steps``, so ``gym.make``'s ``TimeLimit`` truncates at the step the env does
+MAX_EPISODE_STEPS = {"ClothCatch": 40, "ClothTransport": 60, "Pour": 60}
 
 
 def env_id(task: str) -> str:
@@ -28,4 +31,4 @@ def register_envs() -> None:
         if env_id(name) in gym.registry:
             continue
         gym.register(id=env_id(name), entry_point=ENTRY_POINT, vector_entry_point=VECTOR_ENTRY_POINT,
-                     kwargs={"task": name}, disable_env_checker=False)
+                     kwargs={"task": name}, max_episode_steps=MAX_EPISODE_STEPS[name], disable_env_checker=False)

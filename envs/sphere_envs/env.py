@@ -20,13 +20,38 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import warp as wp
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+import newton
+
 from .tasks import TASKS, Task
 
 OBS_MODES = ("state", "state+points")
+OBS_BACKENDS = ("numpy", "warp", "torch")
+ACTIVE = wp.constant(int(newton.ParticleFlags.ACTIVE))
+
+
+@wp.kernel
+def gather_points_clipped(
+    ids: wp.array2d[wp.int32],  # [N, K] global particle indices
+    flags: wp.array[wp.int32],
+    x: wp.array[wp.vec3],
+    lower: wp.vec3,
+    upper: wp.vec3,
+    out: wp.array3d[float],  # [N, K, 3]
+):
+    w, k = wp.tid()
+    i = ids[w, k]
+    p = lower
+    if (flags[i] & ACTIVE) != 0:
+        p = wp.min(wp.max(x[i], lower), upper)
+    out[w, k, 0] = p[0]
+    out[w, k, 1] = p[1]
+    out[w, k, 2] = p[2]
+
 
 
 def _observation_space(task: Task, obs_mode: str) -> spaces.Space:
@@ -40,11 +65,20 @@ def _observation_space(task: Task, obs_mode: str) -> spaces.Space:
 class _Batch:
     """A task over N worlds with the episode bookkeeping both environments share."""
 
-    def __init__(self, task: str | type[Task], num_worlds: int, obs_mode: str, device=None, substeps=None):
+    def __init__(self, task: str | type[Task], num_worlds: int, obs_mode: str, device=None, substeps=None,
+                 max_episode_steps=None):
         cls = TASKS[task] if isinstance(task, str) else task
         if isinstance(task, str) and task not in TASKS:
             raise ValueError(f"unknown task {task!r}; known: {', '.join(TASKS)}")
+        if max_episode_steps is not None and (isinstance(max_episode_steps, bool)
+                                              or int(max_episode_steps) != max_episode_steps
+                                              or max_episode_steps < 1):
+            raise ValueError(f"max_episode_steps must be a positive integer; got {max_episode_steps!r}")
+        if obs_mode not in OBS_MODES:
+            raise ValueError(f"obs_mode must be one of {', '.join(OBS_MODES)}; got {obs_mode!r}")
         self.task = cls(num_worlds, device=device, substeps=substeps)
+        if max_episode_steps is not None:
+            self.task.max_steps = int(max_episode_steps)
         self.obs_mode = obs_mode
         self.observation_space = _observation_space(self.task, obs_mode)
         self.action_space = self.task.action_space()
@@ -61,7 +95,7 @@ class _Batch:
         task = self.task
         m = m if m is not None else task.measure()
         self.last_measures = m
-        state = task.state_obs(m)
+        state = task.clip_state(task.state_obs(m))  # a cup overshooting its workspace stays in the space
         if self.obs_mode == "state":
             return state, m
         return {"state": state, "points": task.points_obs()}, m
@@ -142,15 +176,20 @@ class SPHereEnv(gym.Env):
         device: Warp device (``"cpu"``, ``"cuda:0"``; default Warp's).
         substeps: Fixed simulation substeps per control step (default the task's: 2.5 ms each).
         width, height: Image size of ``render()``.
+        max_episode_steps: Truncate after this many steps (default the task's ``max_steps``, which is also the
+            registered spec's ``max_episode_steps``: ``gym.make``'s ``TimeLimit`` then truncates at the same
+            step, once). The episode time fraction in the observation is over this limit.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
     def __init__(self, task: str = "ClothCatch", obs_mode: str = "state", render_mode: str | None = None,
-                 device=None, substeps: int | None = None, width: int = 320, height: int = 240):
+                 device=None, substeps: int | None = None, width: int = 320, height: int = 240,
+                 max_episode_steps: int | None = None):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}")
-        self._batch = _Batch(task, 1, obs_mode, device=device, substeps=substeps)
+        self._batch = _Batch(task, 1, obs_mode, device=device, substeps=substeps,
+                             max_episode_steps=max_episode_steps)
         self.task = self._batch.task
         self.observation_space = self._batch.observation_space
         self.action_space = self._batch.action_space
@@ -192,16 +231,26 @@ class SPHereVectorEnv(VectorEnv):
     ``reset(seed=s)`` seeds world ``i`` with ``s + i`` (a list seeds each); ``reset(options={"reset_mask":
     m})`` resets only the worlds where ``m`` is true (the others keep running). ``info`` holds per-world arrays
     with Gymnasium's ``_key`` masks.
+
+    Keyword arguments are :class:`SPHereEnv`'s, plus ``num_envs`` and ``obs_backend``: ``"numpy"`` (default),
+    ``"warp"`` (``wp.array`` on ``device``) or ``"torch"`` (``torch.Tensor`` on ``device``, ``wp.to_torch``, no
+    copy) for training loops that stay on the GPU; shapes as the observation space's (rewards, flags and
+    ``info`` stay NumPy).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20, "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, task: str = "ClothCatch", num_envs: int = 4, obs_mode: str = "state",
                  render_mode: str | None = None, device=None, substeps: int | None = None, width: int = 320,
-                 height: int = 240):
+                 height: int = 240, max_episode_steps: int | None = None, obs_backend: str = "numpy"):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}")
-        self._batch = _Batch(task, num_envs, obs_mode, device=device, substeps=substeps)
+        if obs_backend not in OBS_BACKENDS:
+            raise ValueError(f"obs_backend must be one of {', '.join(OBS_BACKENDS)}; got {obs_backend!r}")
+        if obs_backend == "torch":
+            import torch  # noqa: F401  (fail here, not at the first step)
+        self._batch = _Batch(task, num_envs, obs_mode, device=device, substeps=substeps,
+                             max_episode_steps=max_episode_steps)
         self.task = self._batch.task
         self.num_envs = num_envs
         self.single_observation_space = self._batch.observation_space
@@ -214,6 +263,33 @@ class SPHereVectorEnv(VectorEnv):
         self._rngs = [np.random.default_rng() for _ in range(num_envs)]
         self._autoreset = np.zeros(num_envs, bool)
         self._started = False
+        self.obs_backend = obs_backend
+        if obs_backend != "numpy" and obs_mode == "state+points":
+            sim = self.task.sim
+            ids = np.arange(num_envs)[:, None] * sim.particles_per_world + self.task.point_ids[None, :]
+            self._point_ids = wp.array(ids.astype(np.int32), dtype=wp.int32, device=sim.device)
+
+    def _on_device(self, obs):
+        """``obs`` as arrays on the env's device (``obs_backend`` ``"warp"`` or ``"torch"``): the points gathered
+        from the particle state by a kernel (no host copy), the state vector (which the reward's reductions
+        produce on the host anyway) uploaded once. Fresh arrays each call: an observation kept by the caller is
+        never overwritten by a later step."""
+        if self.obs_backend == "numpy":
+            return obs
+        sim = self.task.sim
+        dev = sim.device
+        state = obs["state"] if isinstance(obs, dict) else obs
+        out = {"state": wp.array(state, dtype=float, device=dev)}
+        if isinstance(obs, dict):
+            lo, hi = (wp.vec3(*map(float, b)) for b in self.task.domain)
+            pts = wp.empty((self.num_envs, self._point_ids.shape[1], 3), dtype=float, device=dev)
+            wp.launch(gather_points_clipped, dim=self._point_ids.shape,
+                      inputs=[self._point_ids, sim.model.particle_flags, sim.state.particle_q, lo, hi, pts],
+                      device=dev)
+            out["points"] = pts
+        if self.obs_backend == "torch":
+            out = {k: wp.to_torch(v) for k, v in out.items()}
+        return out if isinstance(obs, dict) else out["state"]
 
     def _seed(self, seed) -> None:
         if seed is None:
@@ -237,7 +313,7 @@ class SPHereVectorEnv(VectorEnv):
         self._autoreset[mask] = False
         self._started = True
         obs, m = self._batch.observe()
-        return obs, _with_masks(self._batch.info_arrays(m))
+        return self._on_device(obs), _with_masks(self._batch.info_arrays(m))
 
     def step(self, actions):
         if not self._started:
@@ -256,7 +332,7 @@ class SPHereVectorEnv(VectorEnv):
                 health.cause[w] = ""
         infos = _with_masks(self._batch.info_arrays(m, success, health))
         self._autoreset = terminated | truncated
-        return obs, reward, terminated, truncated, infos
+        return self._on_device(obs), reward, terminated, truncated, infos
 
     def render(self):
         if self.render_mode != "rgb_array":

@@ -89,7 +89,18 @@ class Task(ABC):
         return spaces.Box(-1.0, 1.0, (self.action_dim,), np.float32)
 
     def state_space(self) -> spaces.Box:
-        return spaces.Box(-np.inf, np.inf, (self.state_dim,), np.float32)
+        low, high = self.state_bounds()
+        return spaces.Box(low, high, (self.state_dim,), np.float32)
+
+    @abstractmethod
+    def state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Finite (low, high) of each ``state`` component, from the task's geometry: positions inside the
+        workspace or the domain, fractions and the episode time fraction in [0, 1]. The observation is clipped to
+        them (:meth:`clip_state`)."""
+
+    def clip_state(self, state: np.ndarray) -> np.ndarray:
+        low, high = self.state_bounds()
+        return np.clip(state, low, high).astype(np.float32)
 
     def points_space(self) -> spaces.Box:
         lo, hi = self.domain
@@ -218,6 +229,15 @@ class ClothCatch(Task):
         spilled = emitted - active.sum(axis=1) + np.sum(active & (pts[..., 2] < zmin[:, None] - 0.05), axis=1)
         return Measures(on.sum(axis=1) / total, spilled / total, {"emitted": emitted / total})
 
+    def state_bounds(self):
+        # each handle within 8 cm inward of its corner in x and y and 5 cm of it in z (apply_actions)
+        home = self.sim.handle_home[0]
+        inward = -np.sign(home[:, :2])
+        lo = np.concatenate([np.where(inward > 0, home[:, :2], home[:, :2] - 0.08), home[:, 2:] - 0.05], 1)
+        hi = np.concatenate([np.where(inward > 0, home[:, :2] + 0.08, home[:, :2]), home[:, 2:] + 0.05], 1)
+        return (np.concatenate([lo.reshape(-1), np.zeros(4), np.full(2, -0.04)]).astype(np.float32),
+                np.concatenate([hi.reshape(-1), np.ones(4), np.full(2, 0.04)]).astype(np.float32))
+
     def state_obs(self, m):
         t = self.steps / self.max_steps
         return np.concatenate([self.sim.handle_pos.reshape(-1, 12), m.in_target[:, None],
@@ -293,7 +313,7 @@ class ClothTransport(Task):
     def apply_actions(self, actions):
         sim = self.sim
         target = sim.handle_pos + _clip_step(actions, 0.01).reshape(-1, 2, 3)
-        target = np.clip(target, np.array([-0.35, -0.2, 0.15], np.float32), np.array([0.55, 0.2, 0.4], np.float32))
+        target = np.clip(target, np.array(self.WORKSPACE[0], np.float32), np.array(self.WORKSPACE[1], np.float32))
         d = target[:, 1] - target[:, 0]
         dist = np.linalg.norm(d, axis=1, keepdims=True)
         unit = np.where(dist > 1e-6, d / np.maximum(dist, 1e-6), np.array([1.0, 0.0, 0.0], np.float32))
@@ -310,6 +330,15 @@ class ClothTransport(Task):
         n = np.maximum(active.sum(axis=1), 1)
         centroid = np.where(active[..., None], pts, 0.0).sum(axis=1) / n[:, None]
         return Measures(inside.sum(axis=1) / total, spilled / total, {"centroid": centroid})
+
+    WORKSPACE = ((-0.35, -0.2, 0.15), (0.55, 0.2, 0.4))  # the handles' box [m]
+
+    def state_bounds(self):
+        (wlo, whi), (dlo, dhi) = self.WORKSPACE, self.domain
+        # the target centre: x 0.2 +/- 0.05, y +/- 0.03, z the handles' height (randomize); the centroid of
+        # the active water, which stays inside the fluid's domain
+        return (np.array([*wlo, *wlo, 0.15, -0.03, self.Z, 0.0, 0.0, *dlo, 0.0], np.float32),
+                np.array([*whi, *whi, 0.25, 0.03, self.Z, 1.0, 1.0, *dhi, 1.0], np.float32))
 
     def state_obs(self, m):
         t = self.steps / self.max_steps
@@ -445,6 +474,14 @@ class Pour(Task):
         low = active & (pts[..., 2] < 0.05) & ~in_t
         spilled = (~active).sum(axis=1) + low.sum(axis=1)
         return Measures(in_t.sum(axis=1) / total, spilled / total, {"in_cup": in_cup.sum(axis=1) / total})
+
+    def state_bounds(self):
+        # the cup's actual x and z lag or overshoot the commanded workspace (x [-0.15, 0.3], z [0.15, 0.35]) by
+        # the actuators' error (a few mm at rest), so they are bounded by the fluid's domain; sin and cos of
+        # the tilt in [-1, 1]; the target's centre is fixed
+        (dlo, dhi), target = self.domain, self.TARGET[0]
+        return (np.array([dlo[0], dlo[2], -1.0, -1.0, *target, 0.0, 0.0, 0.0, 0.0], np.float32),
+                np.array([dhi[0], dhi[2], 1.0, 1.0, *target, 1.0, 1.0, 1.0, 1.0], np.float32))
 
     def state_obs(self, m):
         pose = self.sim.body_state()
