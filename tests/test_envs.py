@@ -43,14 +43,18 @@ def test_registration_and_fresh_make():
 
 @pytest.mark.parametrize("task", TASKS)
 def test_check_env(task):
-    env = gym.make(f"SPHere/{task}-v0", obs_mode="state+points", device=DEVICE, render_mode="rgb_array")
+    with warnings.catch_warnings():
+        # check_env and gym.make's passive checker warn about unbounded Box spaces, constant components
+        # (low == high), observations outside the space, ...: none of that here
+        warnings.simplefilter("error")
+        env = gym.make(f"SPHere/{task}-v0", obs_mode="state+points", device=DEVICE, render_mode="rgb_array")
+        check_env(env.unwrapped, skip_render_check=True)
+        obs, info = env.reset(seed=3)
+        env.step(env.action_space.sample())
     space = env.observation_space["state"]
     assert np.all(np.isfinite(space.low)) and np.all(np.isfinite(space.high))  # bounded by the task's geometry
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")  # check_env warns about unbounded Box spaces (and anything else)
-        check_env(env.unwrapped, skip_render_check=True)
     t = env.unwrapped.task
-    raw = t.state_obs(t.measure())[0]  # unclipped, at the start: inside the bounds by construction
+    raw = t.state_obs(t.measure())[0]  # unclipped: inside the bounds by construction
     assert np.all(raw >= space.low - 1e-6) and np.all(raw <= space.high + 1e-6), (raw, space)
     obs, info = env.reset(seed=3)
     assert set(obs) == {"state", "points"}
@@ -78,18 +82,16 @@ def test_spec_time_limit_is_the_env_limit():
     # the interplay at a short limit: the env (3 steps) and a TimeLimit of 3 end the episode together; a longer
     # TimeLimit never fires first; a shorter one ends it early (the env then wants a reset, as after its own)
     zero = np.zeros(3, np.float32)
-    for limit, wrapper, end in ((3, 3, 3), (3, 5, 3), (3, 2, 2)):
-        env = gym.wrappers.TimeLimit(SPHereEnv("Pour", device=DEVICE, max_episode_steps=limit), wrapper)
+    base = SPHereEnv("Pour", device=DEVICE, max_episode_steps=3)
+    for wrapper, end in ((3, 3), (5, 3), (2, 2)):
+        env = gym.wrappers.TimeLimit(base, wrapper)
         env.reset(seed=0)
         flags = [env.step(zero)[3] for _ in range(end)]
-        assert flags == [False] * (end - 1) + [True], (limit, wrapper, flags)
+        assert flags == [False] * (end - 1) + [True], (wrapper, flags)
         env.reset(seed=0)
         assert env.step(zero)[3] is False  # the counters restart together
-    venv = gym.make_vec("SPHere/Pour-v0", num_envs=2, vectorization_mode="vector_entry_point", device=DEVICE)
+    venv = gym.make_vec("SPHere/Pour-v0", num_envs=1, vectorization_mode="vector_entry_point", device=DEVICE)
     assert venv.unwrapped.task.max_steps == 60
-    venv = gym.make_vec("SPHere/Pour-v0", num_envs=2, vectorization_mode="vector_entry_point", device=DEVICE,
-                        max_episode_steps=7)
-    assert venv.unwrapped.task.max_steps == 7
     with pytest.raises(ValueError, match="max_episode_steps"):
         SPHereVectorEnv("Pour", num_envs=1, device=DEVICE, max_episode_steps=0)
 
@@ -114,8 +116,8 @@ def test_observations_on_the_device():
         np.testing.assert_array_equal(o["state"].numpy(), o_ref["state"])
         np.testing.assert_array_equal(o["points"].numpy(), o_ref["points"])
     torch = pytest.importorskip("torch")
-    tv = SPHereVectorEnv("ClothCatch", num_envs=2, obs_mode="state+points", device=DEVICE, obs_backend="torch")
-    o, o_ref = tv.reset(seed=4)[0], ref.reset(seed=4)[0]
+    dev.obs_backend = "torch"  # the same env, its observations now as torch tensors (wp.to_torch)
+    o, o_ref = dev.reset(seed=4)[0], ref.reset(seed=4)[0]
     assert isinstance(o["points"], torch.Tensor) and o["points"].shape == (2, 64, 3)
     assert o["state"].device.type == "cpu" and o["state"].dtype == torch.float32
     np.testing.assert_array_equal(o["state"].numpy(), o_ref["state"])

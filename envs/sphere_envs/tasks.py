@@ -335,10 +335,11 @@ class ClothTransport(Task):
 
     def state_bounds(self):
         (wlo, whi), (dlo, dhi) = self.WORKSPACE, self.domain
-        # the target centre: x 0.2 +/- 0.05, y +/- 0.03, z the handles' height (randomize); the centroid of
-        # the active water, which stays inside the fluid's domain
-        return (np.array([*wlo, *wlo, 0.15, -0.03, self.Z, 0.0, 0.0, *dlo, 0.0], np.float32),
-                np.array([*whi, *whi, 0.25, 0.03, self.Z, 1.0, 1.0, *dhi, 1.0], np.float32))
+        # the target centre: x 0.2 +/- 0.05, y +/- 0.03 (randomize), z the handles' start height, bounded by
+        # their workspace (a Box with low == high in any component draws a warning from Gymnasium's checker);
+        # the centroid of the active water, which stays inside the fluid's domain
+        return (np.array([*wlo, *wlo, 0.15, -0.03, wlo[2], 0.0, 0.0, *dlo, 0.0], np.float32),
+                np.array([*whi, *whi, 0.25, 0.03, whi[2], 1.0, 1.0, *dhi, 1.0], np.float32))
 
     def state_obs(self, m):
         t = self.steps / self.max_steps
@@ -478,10 +479,11 @@ class Pour(Task):
     def state_bounds(self):
         # the cup's actual x and z lag or overshoot the commanded workspace (x [-0.15, 0.3], z [0.15, 0.35]) by
         # the actuators' error (a few mm at rest), so they are bounded by the fluid's domain; sin and cos of
-        # the tilt in [-1, 1]; the target's centre is fixed
-        (dlo, dhi), target = self.domain, self.TARGET[0]
-        return (np.array([dlo[0], dlo[2], -1.0, -1.0, *target, 0.0, 0.0, 0.0, 0.0], np.float32),
-                np.array([dhi[0], dhi[2], 1.0, 1.0, *target, 1.0, 1.0, 1.0, 1.0], np.float32))
+        # the tilt in [-1, 1]; the target's centre is fixed, bounded by the tank (a Box with low == high in any
+        # component draws a warning from Gymnasium's checker)
+        dlo, dhi = self.domain
+        return (np.array([dlo[0], dlo[2], -1.0, -1.0, *dlo, 0.0, 0.0, 0.0, 0.0], np.float32),
+                np.array([dhi[0], dhi[2], 1.0, 1.0, *dhi, 1.0, 1.0, 1.0, 1.0], np.float32))
 
     def state_obs(self, m):
         pose = self.sim.body_state()
