@@ -116,7 +116,7 @@ def test_observations_on_the_device():
         np.testing.assert_array_equal(o["state"].numpy(), o_ref["state"])
         np.testing.assert_array_equal(o["points"].numpy(), o_ref["points"])
     torch = pytest.importorskip("torch")
-    dev.obs_backend = "torch"  # the same env, its observations now as torch tensors (wp.to_torch)
+    dev.obs_backend = "torch"  # the same env (points still gathered on the device), now as torch tensors
     o, o_ref = dev.reset(seed=4)[0], ref.reset(seed=4)[0]
     assert isinstance(o["points"], torch.Tensor) and o["points"].shape == (2, 64, 3)
     assert o["state"].device.type == "cpu" and o["state"].dtype == torch.float32

@@ -53,7 +53,6 @@ def gather_points_clipped(
     out[w, k, 2] = p[2]
 
 
-
 def _observation_space(task: Task, obs_mode: str) -> spaces.Space:
     if obs_mode == "state":
         return task.state_space()
@@ -84,6 +83,7 @@ class _Batch:
         self.action_space = self.task.action_space()
         self.num_worlds = num_worlds
         self.last_measures = None
+        self.host_points = True  # False: the caller gathers the points on the device (obs_backend)
 
     def reset(self, mask: np.ndarray, rngs: list[np.random.Generator]) -> None:
         draws = np.zeros((self.num_worlds, 3), np.float32)
@@ -98,6 +98,8 @@ class _Batch:
         state = task.clip_state(task.state_obs(m))  # a cup overshooting its workspace stays in the space
         if self.obs_mode == "state":
             return state, m
+        if not self.host_points:
+            return {"state": state}, m
         return {"state": state, "points": task.points_obs()}, m
 
     def step(self, actions: np.ndarray):
@@ -264,6 +266,7 @@ class SPHereVectorEnv(VectorEnv):
         self._autoreset = np.zeros(num_envs, bool)
         self._started = False
         self.obs_backend = obs_backend
+        self._batch.host_points = obs_backend == "numpy"
         if obs_backend != "numpy" and obs_mode == "state+points":
             sim = self.task.sim
             ids = np.arange(num_envs)[:, None] * sim.particles_per_world + self.task.point_ids[None, :]
