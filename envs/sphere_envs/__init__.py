@@ -28,6 +28,10 @@ def __getattr__(name):
         from . import multi
 
         return getattr(multi, name)
+    if name == "SB3VecEnv":  # Stable-Baselines3 on the batched env (the `rl` extra; docs/envs.md)
+        from . import sb3
+
+        return sb3.SB3VecEnv
     raise AttributeError(name)
 
 

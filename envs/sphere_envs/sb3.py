@@ -11,7 +11,7 @@ turn. This adapter steps all worlds in one call and converts only the contract:
   step (and its action) on the reset; instead the adapter resets the finished worlds at once with
   ``reset(options={"reset_mask": done})``, which leaves the other worlds as they are.
 - **Seeds and options** (``seed()``, ``set_options()``) apply at the next ``reset()``: world ``i`` gets
-  ``seed + i``, as in the vector env.
+  ``seed + i``, as in the vector env; the options (one dict for all worlds) go to the vector env's ``reset``.
 - **Attributes and methods**: the worlds share one environment object, so ``get_attr`` and ``env_method``
   read or call it once and give the result for each index asked; ``set_attr`` sets it for all worlds and
   refuses a subset.
@@ -93,7 +93,9 @@ class SB3VecEnv(VecEnv):
     # ------------------------------------------------------------------ stepping
     def reset(self) -> VecEnvObs:
         seed = None if all(s is None for s in self._seeds) else list(self._seeds)
-        options = self._options[0] if self._options and self._options[0] else None
+        if any(o != self._options[0] for o in self._options):
+            raise ValueError("the worlds reset through one call: set_options() takes one dict for all of them")
+        options = self._options[0] or None
         obs, info = self.venv.reset(seed=seed, options=options)
         self.reset_infos = _per_env(info, self.num_envs)
         self._reset_seeds()
