@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sphere_newton.bench import report  # noqa: E402
 from sphere_newton.bench.accuracy import CSV_FIELDS, mark_pareto  # noqa: E402
-from sphere_newton.bench.front import FRONT_CSV  # noqa: E402
+from sphere_newton.scene.front import FRONT_CSV  # noqa: E402
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 

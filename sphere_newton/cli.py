@@ -397,7 +397,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     if args.accuracy is not None:
         if args.method is not None or args.particles is not None:
             return _error("give either --accuracy or --method/--particles, not both")
-        from .bench.front import cheapest_configuration
+        from .scene.front import cheapest_configuration
 
         import warp as wp
 
@@ -506,7 +506,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         return 0
 
     from .bench.accuracy import CSV_FIELDS, accuracy_sweep, mark_pareto
-    from .bench.front import FRONT_CSV
+    from .scene.front import FRONT_CSV
 
     resolutions = None
     if args.particles:

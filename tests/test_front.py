@@ -5,7 +5,7 @@ import csv
 
 import pytest
 
-from sphere_newton.bench.front import FRONT_CSV, cheapest_configuration, load_front
+from sphere_newton.scene.front import FRONT_CSV, cheapest_configuration, load_front
 from sphere_newton.scene import make_scene
 
 ROWS = [

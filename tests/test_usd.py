@@ -18,9 +18,7 @@ from sphere_newton.scene.usd_reader import (
     EmitterSpec,
     UsdSchemaError,
     load_usd,
-    emitter_builder,
     read_stage,
-    set_emitter_builder,
     winding_numbers,
 )
 from sphere_newton.scene.usd_emitters import build_usd_emitter
@@ -274,13 +272,9 @@ def test_emitter_parsed_and_hook(tmp_path):
     assert isinstance(e, EmitterSpec) and e.shape == "circle" and e.radius == 0.03 and e.rate == 1.0e-3
     assert np.allclose(e.world_velocity, (0.0, 0.0, -2.0), atol=1e-12) and np.allclose(e.origin, (0.0, 0.0, 0.8))
     assert e.capacity == math.ceil(1.0e-3 * 2.0 / 0.01**3)
-    assert emitter_builder() is build_usd_emitter  # connected by default
-    set_emitter_builder(None)
-    try:
-        with pytest.raises(UsdSchemaError, match=r"/World/Tap.*set_emitter_builder"):
-            load_usd(tmp_path / "e.usda", device="cpu")
-    finally:
-        set_emitter_builder(build_usd_emitter)
+    assert load_usd.__kwdefaults__["emitter_builder"] is build_usd_emitter  # the default builder
+    with pytest.raises(UsdSchemaError, match=r"/World/Tap.*emitter_builder=None"):
+        load_usd(tmp_path / "e.usda", device="cpu", emitter_builder=None)
     skipped = load_usd(tmp_path / "e.usda", device="cpu", emitters="skip")
     assert skipped.fluid.fluid_count == 125 and not skipped.stepper.emitters
     calls = []
@@ -289,11 +283,7 @@ def test_emitter_parsed_and_hook(tmp_path):
         calls.append((spec.path, builder.particle_count, config.method))
         return spec.path
 
-    set_emitter_builder(build)
-    try:
-        scene = load_usd(tmp_path / "e.usda", device="cpu", worlds=2)
-    finally:
-        set_emitter_builder(build_usd_emitter)
+    scene = load_usd(tmp_path / "e.usda", device="cpu", worlds=2, emitter_builder=build)
     assert calls == [("/World/Tap", 125, "wcsph")] and scene.info["emitters"] == ["/World/Tap"]
     # the default builder: a round nozzle (radius 0.03 at spacing 0.01: 32 particles a layer) spanned by the
     # prim's local X and Y, one layer per layer volume / rate, for 2 s; one Emitter per world

@@ -7,6 +7,8 @@ import csv
 import json
 from pathlib import Path
 
+from .accuracy import pareto_front
+
 METHOD_STYLE = {"wcsph": ("tab:blue", "o"), "pcisph": ("tab:orange", "s"), "dfsph": ("tab:green", "^")}
 
 
@@ -86,8 +88,6 @@ def plot_stability(runs: list[dict], path: Path) -> bool:
 def plot_pareto(records: list[dict], path: Path) -> bool:
     """Error against wall-clock seconds per simulated second; CPU points filled, GPU points hollow and
     labelled with the card; the Pareto front of each device kind as a dashed line."""
-    from .accuracy import pareto_front
-
     plt = _pyplot()
     if plt is None:
         return False

@@ -12,12 +12,11 @@ averaged per vertex), friction is Coulomb's law on the substep's tangential disp
 
 from __future__ import annotations
 
-import numpy as np
 import warp as wp
 
 import newton
 
-from ..sph.boundary import FAR, GEO_BOX, GEO_CAPSULE, GEO_PLANE, GEO_SPHERE, SUPPORTED_SHAPES, local_sdf
+from ..colliders import FAR, GEO_BOX, GEO_CAPSULE, GEO_PLANE, GEO_SPHERE, gather_colliders, local_sdf
 
 FD_STEP = wp.constant(1.0e-4)
 
@@ -312,39 +311,16 @@ def apply_averaged(ids: wp.array[wp.int32], delta: wp.array[wp.vec3], count: wp.
 
 
 def build_cloth_colliders(model: newton.Model) -> ClothColliders:
-    """Collect the model's particle-colliding shapes. Raises ``ValueError`` naming an unsupported shape."""
-    device = model.device
-    n = model.shape_count
-    flags = model.shape_flags.numpy() if n else np.zeros(0, np.int32)
-    types = model.shape_type.numpy() if n else np.zeros(0, np.int32)
-    supported = [int(t) for t in SUPPORTED_SHAPES]
-    # fluid containers (the ``sph:container`` shape attribute) hold the fluid inside them: not cloth colliders
-    container = getattr(getattr(model, "sph", None), "container", None)
-    container = container.numpy() if container is not None and n else np.zeros(n, np.int32)
-    keep = []
-    for s in range(n):
-        if not flags[s] & int(newton.ShapeFlags.COLLIDE_PARTICLES) or container[s]:
-            continue
-        if int(types[s]) not in supported:
-            label = model.shape_label[s] if getattr(model, "shape_label", None) else str(s)
-            raise ValueError(
-                f"shape {label!r} (index {s}) has type {newton.GeoType(int(types[s])).name}, which the cloth "
-                f"solver cannot collide with; supported: {', '.join(t.name for t in SUPPORTED_SHAPES)}"
-            )
-        keep.append(s)
-    idx = np.asarray(keep, dtype=np.int32)
-
-    def pick(arr, dtype):
-        if len(idx) == 0:
-            return wp.zeros(1, dtype=dtype, device=device)
-        return wp.array(arr.numpy()[idx], dtype=dtype, device=device)
-
+    """The model's particle colliders (:func:`sphere_newton.colliders.gather_colliders`) as the kernels' struct.
+    Fluid containers (``sph:container``) hold the fluid inside them and are no cloth colliders. Raises
+    ``ValueError`` naming an unsupported shape."""
+    g = gather_colliders(model, user="the cloth solver", containers=False)
     c = ClothColliders()
-    c.count = len(idx)
-    c.geo_type = pick(model.shape_type, wp.int32)
-    c.transform = pick(model.shape_transform, wp.transform)
-    c.body = pick(model.shape_body, wp.int32)
-    c.scale = pick(model.shape_scale, wp.vec3)
-    c.source = pick(model.shape_source_ptr, wp.uint64)
-    c.world = pick(model.shape_world, wp.int32)
+    c.count = g.count
+    c.geo_type = g.geo_type
+    c.transform = g.transform
+    c.body = g.body
+    c.scale = g.scale
+    c.source = g.source
+    c.world = g.world
     return c

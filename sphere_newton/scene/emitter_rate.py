@@ -1,8 +1,8 @@
 # SPDX-License-Identifier: Apache-2.0
 """The interface through which a viewer (or any tool) reads and changes an emitter's flow rate while running.
 
-Emitters are built by the emitter builder (:func:`sphere_newton.scene.usd_reader.set_emitter_builder`), which
-returns one handle per emitter prim into ``scene.info["emitters"]``. A handle that also implements
+Emitters are built by the emitter builder (``load_usd(emitter_builder=...)``, :mod:`.usd_emitters` by default),
+which returns one handle per emitter prim into ``scene.info["emitters"]``. A handle that also implements
 :class:`RateControl` can have its rate changed live::
 
     class MyEmitter:

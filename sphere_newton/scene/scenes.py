@@ -1,74 +1,35 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Named fluid scenes: the seed's Cube and Sphere, and the validation cases (hydrostatic column, dam break)."""
+"""The named scene registry (:data:`SCENES`, :func:`make_scene`): the seed's Cube and Sphere, the validation cases
+(hydrostatic column, dam break, SPHERIC Test 2) defined here, and the coupled scenes of :mod:`.coupled`."""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any
-
 import warp as wp
 
 import newton
 
-from ..bench.front import MEASURED_CASES, cheapest_configuration, particles_per_length
 from ..coupling.stepper import SceneStepper
 from ..sph.config import SPHConfig
 from ..sph.solver import SolverSPH
+from .base import Container, Scene, SceneSpec
 from .colliders import add_box_container, add_box_obstacle
+from .coupled import COUPLED_SCENES
 from .fluid import add_fluid_block, spacing_for_count
+from .front import MEASURED_CASES, cheapest_configuration, particles_per_length
+from .usd_reader import ASSET_DIR, load_usd
 
 MARTIN_MOYCE_A = 0.05715  # column width a [m] (2.25 in), height 2a
 
 
-@dataclass
-class Container:
-    """What the viewers draw of a container: ``kind`` is ``"box"`` (half extents) or ``"sphere"`` (radius)."""
-
-    kind: str
-    center: tuple[float, float, float]
-    size: tuple[float, float, float] | float
-
-
-@dataclass
-class Scene:
-    """A ready scene: the model, its solvers in a stepper, and what the viewers and validators need."""
-
-    name: str
-    model: newton.Model
-    fluid: SolverSPH | None
-    stepper: SceneStepper
-    spacing: float
-    containers: list[Container] = field(default_factory=list)
-    info: dict = field(default_factory=dict)
-    cloth: Any = None
-    """The cloth solver (:class:`~sphere_newton.cloth.SolverClothXPBD`), if the scene has cloth."""
-    rigid: Any = None
-    """The rigid-body solver (``newton.solvers.SolverMuJoCo``), if the scene has rigid bodies."""
-
-    @property
-    def state(self) -> newton.State:
-        return self.stepper.state
-
-    @property
-    def frame_dt(self) -> float:
-        return self.stepper.frame_dt
-
-
-@dataclass
-class SceneSpec:
-    name: str
-    description: str
-    build: Callable[..., Scene]
-    default_particles: int
-    default_method: str = "wcsph"
-
-
 SCENES: dict[str, SceneSpec] = {}
+"""Name -> :class:`~.base.SceneSpec`: the scenes of this module (registered by :func:`register_scene`), then the
+coupled ones (:data:`~.coupled.COUPLED_SCENES`)."""
 
 
 def register_scene(name: str, description: str, default_particles: int, default_method: str = "wcsph"):
+    """Decorator: register ``build(particles, config, device, worlds, capture) -> Scene`` under ``name``."""
+
     def deco(fn):
         SCENES[name] = SceneSpec(name, description, fn, default_particles, default_method)
         return fn
@@ -91,7 +52,7 @@ def make_scene(
     (default: the scene's, ``"wcsph"`` for most); config overrides go to SPHConfig.
 
     ``accuracy`` (instead of ``method`` and ``particles``) asks for an error target: the scene gets the
-    cheapest configuration on the measured speed-accuracy front that meets it (:mod:`sphere_newton.bench.front`;
+    cheapest configuration on the measured speed-accuracy front that meets it (:mod:`sphere_newton.scene.front`;
     ``scene.info["choice"]`` says what was chosen and what it was measured to give).
 
     ``fixed_dt`` [s] turns the adaptive step off: each frame becomes ``max(1, round(frame_dt / fixed_dt))``
@@ -162,8 +123,6 @@ def build_sphere(particles, config, device, worlds, capture) -> Scene:
 
 def _from_asset(name, particles, config, device, worlds, capture) -> Scene:
     """A seed scene built from its shipped USD asset (``sphere_newton/assets/<name>.usda``)."""
-    from .usd_reader import ASSET_DIR, load_usd  # noqa: PLC0415
-
     return load_usd(ASSET_DIR / f"{name}.usda", particles=particles, config=config, device=device, worlds=worlds,
                     capture=capture, name=name)
 
@@ -235,4 +194,4 @@ def build_dambreak(particles, config, device, worlds, capture) -> Scene:
                   {"a": a, "wall_viscosity": wall_viscosity})
 
 
-from . import coupled as _coupled  # noqa: E402, F401  (registers the coupled scenes: waterfall, bunny, float)
+SCENES.update((spec.name, spec) for spec in COUPLED_SCENES)

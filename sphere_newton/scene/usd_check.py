@@ -12,17 +12,16 @@ Newton search path to the default resolver's search path of the process).
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
+
+from .usd_reader import newton_search_path, open_stage
 
 
 def check_usd(path: str | Path) -> list[str]:
     """All validation errors of the file at ``path`` (warnings included), as ``"[validator] message (sites)"``
     lines; an empty list means the file passes."""
-    import os  # noqa: PLC0415
-
     from pxr import Ar, UsdValidation  # noqa: PLC0415
-
-    from .usd_reader import newton_search_path, open_stage  # noqa: PLC0415
 
     stage = open_stage(path)
     # the dependency validator resolves without the stage's resolver context: give the default resolver the

@@ -1,7 +1,6 @@
 # SPDX-License-Identifier: Apache-2.0
-"""The default emitter builder of the USD reader: an emitter prim (:class:`~.usd_reader.EmitterSpec`) becomes
-an :class:`~.emitter.Emitter` (:func:`~.emitter.add_emitter`). Connected when :mod:`sphere_newton.scene` is
-imported (``usd_reader.set_emitter_builder(build_usd_emitter)``).
+"""The default emitter builder of the USD reader: an emitter prim (:class:`~.usd_schema.EmitterSpec`) becomes
+an :class:`~.emitter.Emitter` (:func:`~.emitter.add_emitter`); ``load_usd``'s default ``emitter_builder``.
 
 The mapping (docs/usd.md, "Emitter"): the nozzle is the prim's local XY plane at its origin, its lattice
 spanned by the prim's local X and Y (a ``rectangle``'s long side along X: ``width = 2 half_extents[0]``,
@@ -16,7 +15,7 @@ from __future__ import annotations
 import math
 
 from .emitter import Emitter, add_emitter, nozzle_offsets
-from .usd_reader import SPH_NS, EmitterSpec, UsdSchemaError
+from .usd_schema import SPH_NS, EmitterSpec, UsdSchemaError
 
 
 def emitter_layout(spec: EmitterSpec, spacing: float) -> tuple[int, float, int]:

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Read a USD stage into a ready :class:`~sphere_newton.scene.scenes.Scene` (the schema: docs/usd.md).
+"""Read a USD stage into a ready :class:`~sphere_newton.scene.base.Scene` (the schema: docs/usd.md).
 
 Two passes. :func:`read_stage` parses and validates everything of ours on the stage (fluid volumes, fluid
 points, emitters, cloth meshes; ``newton:sph:*`` and ``newton:cloth:*`` attributes) into a
@@ -17,184 +17,45 @@ import dataclasses
 import math
 import re
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import warp as wp
+
+import newton
+
+from ..cloth import ClothConfig, SolverClothXPBD
+from ..cloth.config import MATERIALS
+from ..coupling.stepper import SceneStepper
+from ..sph.config import BOUNDARY_MODES, KERNELS, METHODS, VISCOSITY_MODELS, SPHConfig
+from ..sph.solver import SolverSPH
+from .base import Container, Scene
+from .emitter import Emitter
+from .fluid import add_fluid_particles, spacing_for_count
+from .usd_emitters import build_usd_emitter, replicate_emitter
+from .usd_schema import (
+    CLOTH_NS,
+    EMITTER_SHAPES,
+    FLUID_GEOMETRY,
+    ROLES,
+    SPH_NS,
+    ClothSpec,
+    EmitterSpec,
+    FluidSpec,
+    SceneDescription,
+    UsdSchemaError,
+)
 
 ASSET_DIR = Path(__file__).resolve().parent.parent / "assets"
 """The USD scenes shipped with the package (``cube.usda``, ``sphere.usda``, ``bunny_cloak.usda``)."""
 
-SPH_NS = "newton:sph:"
-CLOTH_NS = "newton:cloth:"
-ROLES = ("fluid", "emitter")
-EMITTER_SHAPES = ("circle", "rectangle")
-FLUID_GEOMETRY = ("Cube", "Sphere", "Mesh", "Points")
-BOUND_ROUNDING = 12  # lattice corners are rounded to 1e-12 m: transforms must not shift a lattice by 1e-17 m
-
-
-class UsdSchemaError(ValueError):
-    """A prim of the stage does not follow the schema (docs/usd.md); names the prim and the attribute."""
-
-    def __init__(self, prim_path: str, attribute: str | None, message: str):
-        self.prim_path = str(prim_path)
-        self.attribute = attribute
-        where = f"{self.prim_path}" + (f".{attribute}" if attribute else "")
-        super().__init__(f"{where}: {message}")
-
-
-# ---------------------------------------------------------------------------------------------- descriptions
-@dataclass
-class FluidSpec:
-    """A fluid volume (``Cube``, ``Sphere``, watertight ``Mesh``: filled at ``spacing``) or a ``Points`` prim
-    (particles where its points are)."""
-
-    path: str
-    geometry: str
-    spacing: float
-    rest_density: float
-    support_ratio: float
-    velocity: np.ndarray
-    jitter: float
-    seed: int
-    local_to_world: np.ndarray  # 4 x 4, row-vector convention (USD's): p_world = [p, 1] @ M
-    volume: float  # [m^3] in world space; 0 for Points
-    size: float | None = None  # Cube edge length (local)
-    radius: float | None = None  # Sphere radius (local)
-    mesh_points: np.ndarray | None = None  # Mesh (local) or Points (world) positions
-    mesh_triangles: np.ndarray | None = None
-    point_velocities: np.ndarray | None = None  # Points: velocities (world)
-    point_widths: np.ndarray | None = None  # Points: widths [m]
-
-
-@dataclass
-class EmitterSpec:
-    """An emitter prim, parsed and validated; built by the emitter builder (:func:`set_emitter_builder`; the
-    default one is :func:`sphere_newton.scene.usd_emitters.build_usd_emitter`).
-
-    The nozzle lies in the prim's local XY plane at its origin; ``velocity`` [m/s] is given in the prim's
-    local frame and ``world_velocity`` is it rotated into the world. ``rate`` is a volume flow [m^3/s] (None:
-    the nozzle's full flow, a solid jet), so a reduced resolution emits the same water; ``capacity`` is about
-    the number of particles emitted at the authored spacing (the builder pre-allocates the exact number of
-    whole layers)."""
-
-    path: str
-    shape: str
-    rate: float
-    velocity: np.ndarray
-    world_velocity: np.ndarray
-    spacing: float
-    rest_density: float
-    support_ratio: float
-    start_time: float
-    end_time: float
-    capacity: int
-    local_to_world: np.ndarray
-    radius: float | None = None
-    half_extents: np.ndarray | None = None
-    max_particles: int | None = None
-    """The authored ``newton:sph:max_particles`` (a cap on the particle count at any spacing)."""
-
-    @property
-    def origin(self) -> np.ndarray:
-        return self.local_to_world[3, :3].copy()
-
-    @property
-    def axes(self) -> np.ndarray:
-        """Rows: the prim's local X, Y (the nozzle's plane) and Z in the world, unit length."""
-        lin = self.local_to_world[:3, :3]
-        return lin / np.linalg.norm(lin, axis=1)[:, None]
-
-    @property
-    def world_size(self) -> tuple[float, float]:
-        """The nozzle in the world [m]: (radius, radius) of a circle or the rectangle's half extents."""
-        sx, sy = np.linalg.norm(self.local_to_world[:3, :3], axis=1)[:2]
-        if self.shape == "circle":
-            return float(self.radius * sx), float(self.radius * sy)
-        return float(self.half_extents[0] * sx), float(self.half_extents[1] * sy)
-
-    @property
-    def normal_speed(self) -> float:
-        """Speed across the nozzle's plane [m/s]."""
-        return abs(float(self.world_velocity @ self.axes[2]))
-
-    @property
-    def flow(self) -> float:
-        """Volume flow [m^3/s]: ``rate``, or the nozzle's area times the normal speed (a solid jet)."""
-        if self.rate is not None:
-            return self.rate
-        a, b = self.world_size
-        area = math.pi * a * a if self.shape == "circle" else 4.0 * a * b
-        return area * self.normal_speed
-
-    def expected_count(self, spacing: float) -> int:
-        """About how many particles the emitter emits at ``spacing``: ``flow (end - start) / spacing^3``,
-        capped by ``max_particles``."""
-        n = math.inf if not math.isfinite(self.end_time) else self.flow * (self.end_time - self.start_time) / spacing**3
-        if self.max_particles is not None:
-            n = min(n, self.max_particles)
-        return max(1, int(math.ceil(n)))
-
-
-@dataclass
-class ClothSpec:
-    """A cloth ``Mesh``: world-space vertices and triangles, material, pins."""
-
-    path: str
-    points: np.ndarray
-    triangles: np.ndarray
-    material: str
-    areal_density: float
-    pinned: np.ndarray
-    velocity: np.ndarray
-    particle_radius: float
-    config_overrides: dict
-
-
-@dataclass
-class SceneDescription:
-    """Everything :func:`read_stage` found: our prims parsed, and what Newton's ``add_usd`` will import."""
-
-    path: str
-    stage: Any
-    up_axis: str
-    frame_rate: float
-    time_steps_per_second: float | None
-    fluids: list[FluidSpec] = field(default_factory=list)
-    emitters: list[EmitterSpec] = field(default_factory=list)
-    cloths: list[ClothSpec] = field(default_factory=list)
-    sph_settings: dict = field(default_factory=dict)  # SPHConfig fields from the fluid prims
-    sph_settings_source: dict = field(default_factory=dict)  # field -> prim path that set it
-    ignore_paths: list[str] = field(default_factory=list)  # our prims: add_usd must not import them as shapes
-    fluid_ignored: list[str] = field(default_factory=list)  # colliders with newton:sph:particle_collision = 0
-
-    @property
-    def spacing(self) -> float | None:
-        spacings = [f.spacing for f in self.fluids] + [e.spacing for e in self.emitters]
-        return spacings[0] if spacings else None
-
-
-# ---------------------------------------------------------------------------------------------- the hook
 EmitterBuilder = Callable[[Any, EmitterSpec, Any], Any]
 """``build(builder, spec, sph_config) -> handle``: pre-allocates the emitter's particles in ``builder`` (one
-world) and returns what the stepper needs to switch them on; the handles are in ``scene.info["emitters"]``."""
+world) and returns what the stepper needs to switch them on; the handles are in ``scene.info["emitters"]``.
+:func:`load_usd` takes one (``emitter_builder``; the default :func:`~.usd_emitters.build_usd_emitter`)."""
 
-_emitter_builder: EmitterBuilder | None = None
-
-
-def set_emitter_builder(build: EmitterBuilder | None) -> None:
-    """Connect the emitter builder (issue 6 provides it); ``None`` disconnects it.
-
-    Without one, :func:`load_usd` refuses a stage with emitter prims unless ``emitters="skip"``."""
-    global _emitter_builder
-    _emitter_builder = build
-
-
-def emitter_builder() -> EmitterBuilder | None:
-    """The connected emitter builder, or ``None``."""
-    return _emitter_builder
-
+BOUND_ROUNDING = 12  # lattice corners are rounded to 1e-12 m: transforms must not shift a lattice by 1e-17 m
 
 # ---------------------------------------------------------------------------------------------- attribute access
 _FLOAT_TYPES = ("float", "double", "half")
@@ -437,8 +298,6 @@ def _is_translation_scale(m: np.ndarray) -> bool:
 # ---------------------------------------------------------------------------------------------- parsing
 def newton_search_path() -> str:
     """The folder that holds the installed ``newton`` package (a resolver search path for ``@newton/...@``)."""
-    import newton  # noqa: PLC0415
-
     return str(Path(newton.__file__).resolve().parent.parent)
 
 
@@ -570,8 +429,6 @@ def _check_collider(prim, names: set[str]) -> bool:
 
 def _sph_settings(r: _Reader, desc: SceneDescription) -> None:
     """Solver-wide settings on a fluid or emitter prim; every prim that sets one must agree."""
-    from ..sph.config import BOUNDARY_MODES, KERNELS, METHODS, VISCOSITY_MODELS  # noqa: PLC0415
-
     for name, allowed in (("method", METHODS), ("kernel", KERNELS), ("viscosity", VISCOSITY_MODELS),
                           ("boundary", BOUNDARY_MODES)):
         value = r.choice(name, allowed, None)
@@ -744,8 +601,6 @@ CLOTH_CONFIG_FIELDS = {
 
 
 def _parse_cloth(prim, r: _Reader) -> ClothSpec:
-    from ..cloth.config import MATERIALS, ClothConfig  # noqa: PLC0415
-
     if prim.GetTypeName() != "Mesh":
         raise UsdSchemaError(r.path, CLOTH_NS + "material",
                              f"cloth must be a Mesh prim; this is a {prim.GetTypeName() or 'typeless'} prim")
@@ -787,9 +642,10 @@ def load_usd(
     emitters: str = "build",
     name: str | None = None,
     config=None,
+    emitter_builder: EmitterBuilder | None = build_usd_emitter,
     **config_overrides,
 ):
-    """Build a ready :class:`~sphere_newton.scene.scenes.Scene` from a USD stage (path or ``Usd.Stage``).
+    """Build a ready :class:`~sphere_newton.scene.base.Scene` from a USD stage (path or ``Usd.Stage``).
 
     Args:
         source: The ``.usda``/``.usd`` file (a shipped asset name such as ``"cube.usda"`` works too) or a stage.
@@ -802,22 +658,16 @@ def load_usd(
         capture: Capture each frame in a graph (not with a CPU rigid-body solver).
         fixed_dt: A fixed fluid time step [s] instead of the adaptive one (as :func:`make_scene`).
         time: Time code to read the stage at (see :func:`read_stage`).
-        emitters: ``"build"`` (emitter prims go to the emitter builder, :func:`set_emitter_builder`) or
-            ``"skip"`` (they are parsed and validated, and left out of the model).
+        emitters: ``"build"`` (emitter prims go to ``emitter_builder``) or ``"skip"`` (they are parsed and
+            validated, and left out of the model).
         name: The scene's name (default: the file's stem).
         config: A complete :class:`~sphere_newton.sph.SPHConfig` to use instead of the stage's settings
             (``method``, ``fixed_dt`` and ``config_overrides`` are then not allowed).
+        emitter_builder: Builds each emitter prim (:data:`EmitterBuilder`; default
+            :func:`~sphere_newton.scene.usd_emitters.build_usd_emitter`, whose :class:`~.emitter.Emitter`
+            handles the stepper runs); ``None`` refuses a stage with emitter prims unless ``emitters="skip"``.
         **config_overrides: :class:`~sphere_newton.sph.SPHConfig` fields, overriding the stage.
     """
-    import newton  # noqa: PLC0415
-
-    from ..cloth import ClothConfig, SolverClothXPBD  # noqa: PLC0415
-    from ..coupling.stepper import SceneStepper  # noqa: PLC0415
-    from ..sph.config import SPHConfig  # noqa: PLC0415
-    from ..sph.solver import SolverSPH  # noqa: PLC0415
-    from .fluid import add_fluid_particles, spacing_for_count  # noqa: PLC0415
-    from .scenes import Scene  # noqa: PLC0415
-
     if not isinstance(worlds, int) or isinstance(worlds, bool) or worlds < 1:
         raise ValueError(f"worlds must be a positive integer; got {worlds!r}")
     if emitters not in ("build", "skip"):
@@ -825,12 +675,10 @@ def load_usd(
     if isinstance(source, (str, Path)):
         source = resolve_scene_path(source)
     desc = read_stage(source, time=time)
-    if desc.emitters and emitters == "build" and _emitter_builder is None:
+    if desc.emitters and emitters == "build" and emitter_builder is None:
         raise UsdSchemaError(desc.emitters[0].path, SPH_NS + "role",
-                             "emitter prims need an emitter builder and none is connected "
-                             "(sphere_newton.scene.usd_reader.set_emitter_builder(None) was called; "
-                             "sphere_newton.scene connects build_usd_emitter); load with "
-                             "emitters='skip' to build the rest of the stage")
+                             "emitter prims need an emitter builder and load_usd got emitter_builder=None; "
+                             "load with emitters='skip' to build the rest of the stage")
 
     # --- the SPH configuration: stage, then the caller's overrides
     settings = dict(desc.sph_settings)
@@ -918,7 +766,7 @@ def load_usd(
         if spacing is not None and spacing != e.spacing:
             e = dataclasses.replace(e, spacing=spacing)
             e.capacity = e.expected_count(spacing)
-        emitter_handles.append(_emitter_builder(world, e, config))
+        emitter_handles.append(emitter_builder(world, e, config))
     cloth_overrides = _agreed_cloth_settings(desc.cloths)
 
     builder = newton.ModelBuilder(up_axis=up)
@@ -926,9 +774,6 @@ def load_usd(
     builder.gravity = world.gravity
     builder.replicate(world, worlds)
     model = builder.finalize(device=device)
-    from .emitter import Emitter  # noqa: PLC0415
-    from .usd_emitters import replicate_emitter  # noqa: PLC0415
-
     stepper_emitters = [replicate_emitter(h, k * world.particle_count) for k in range(worlds)
                         for h in emitter_handles if isinstance(h, Emitter)]
 
@@ -976,8 +821,6 @@ def load_usd(
 
 def _ignore_for_particles(builder, result, paths: list[str]) -> None:
     """Clear ``COLLIDE_PARTICLES`` on the shapes of ``paths`` (and beneath): rigid-body-only colliders."""
-    import newton  # noqa: PLC0415
-
     if not paths:
         return
     shape_map = result.get("path_shape_map", {})
@@ -1016,8 +859,6 @@ def _spacing_for_particles(volume: float, emitters: list, particles: int, spacin
 
 
 def _add_cloth(builder, c: ClothSpec) -> range:
-    import warp as wp  # noqa: PLC0415
-
     start = builder.particle_count
     builder.add_cloth_mesh(pos=wp.vec3(0.0, 0.0, 0.0), rot=wp.quat_identity(), scale=1.0, vel=wp.vec3(*c.velocity),
                            vertices=[wp.vec3(*p) for p in c.points], indices=c.triangles.ravel().tolist(),
@@ -1047,10 +888,6 @@ def _agreed_cloth_settings(cloths: list[ClothSpec]) -> tuple[str, dict] | None:
 def _containers(builder, result) -> list:
     """Containers (``newton:sph:container = 1``) collide with particles only, as ``add_box_container`` makes
     them: rigid bodies inside a container need walls of their own. Returns the viewers' Container list."""
-    import newton  # noqa: PLC0415
-
-    from .scenes import Container  # noqa: PLC0415
-
     values = builder.custom_attributes["sph:container"].values
     out = []
     for s in range(builder.shape_count):

@@ -2,7 +2,7 @@
 """Model no more than the scene needs: pick the cheapest measured configuration that meets an error target.
 
 The measured points are those of ``sphere-newton bench accuracy`` (``docs/accuracy.csv``; the package ships
-the same file as ``sphere_newton/bench/data/accuracy.csv``). For a target error on a case, the choice is the
+the same file as ``sphere_newton/scene/data/accuracy.csv``). For a target error on a case, the choice is the
 run with the least wall-clock time per simulated second among those whose error is at most the target, on
 the same kind of device (CPU or GPU) when that kind was measured. The validation cases are measured
 directly; other scenes use the dam break (a free-surface flow like them), at the same particles per fluid
