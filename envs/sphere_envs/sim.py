@@ -2,8 +2,8 @@
 """The physics behind the environments: one Newton model holding N copies (worlds) of a task's scene.
 
 This module is the only place the environments touch the simulation. It uses the public ``sphere_newton``
-API: ``SolverSPH`` (fluid), ``SolverClothXPBD`` (cloth), ``FluidClothCoupling`` (their contact), Newton's
-``Model``/``State`` arrays.
+API: ``SolverSPH`` (fluid), ``SolverClothXPBD`` (cloth), ``SceneStepper`` (the coupled step), the scene
+builders (``add_fluid_block``, ``add_emitter``), Newton's ``Model``/``State`` arrays.
 
 What it provides, for all worlds at once and on the model's device:
 
@@ -11,31 +11,30 @@ What it provides, for all worlds at once and on the model's device:
   an actuated body, colliders); :class:`BatchedSim` replicates it ``num_worlds`` times
   (``ModelBuilder.replicate``) and finalizes the model;
 - stepping: ``step(handle_targets, body_targets)`` moves handles linearly to their targets over the control
-  step, and ramps the body's actuator targets the same way, while the fluid, the cloth, their contact and the
-  body advance in fixed substeps. The body is a MuJoCo body (Newton's ``SolverMuJoCo``) on a joint with three
-  driven degrees of freedom (x, z, angle about y; position-velocity actuators), two-way coupled to the fluid
-  (``FluidRigidCoupling``: the fluid's wall force on it goes into ``state.body_f``);
+  step, and ramps the body's actuator targets the same way, while ``SceneStepper.advance`` runs the coupled
+  step (emitter, fluid, fluid-cloth contact, cloth, body) in fixed substeps. The body is a MuJoCo body
+  (Newton's ``SolverMuJoCo``) on a joint with three driven degrees of freedom (x, z, angle about y;
+  position-velocity actuators), two-way coupled to the fluid (``FluidRigidCoupling``: the fluid's wall force
+  on it goes into ``state.body_f``); the emitter (``Emitter.replicate``) runs on each world's clock;
 - per-world reset (``reset_worlds(mask)``): the world's particles, flags, bodies, emitter and clock back to
   their initial values, and the fluid's per-particle warm start cleared (``SolverSPH.reset_particles``);
 - per-world health: after each control step a world whose particles are non-finite or faster than
   ``max_speed`` is reported; if the fluid solver's (model-wide) divergence flag fired, every world is rolled
-  back to the start of the control step (particles, flags, bodies, emitter, clocks and the fluid's warm start,
-  ``SolverSPH.save_particle_state``/``restore_particle_state``), the flag is cleared
+  back to the start of the control step (``SceneStepper.snapshot``/``restore``: particles, flags, bodies,
+  emitter, clocks and the fluid's warm start), the flag is cleared
   (``SolverSPH.clear_divergence``), the step is run again up to the substep that flags (checking after each
   substep) to find the world(s) nearest the solver's limits then, those are reset, and after one more
   rollback the control step is run again for the others;
 - per-world reads: a gather kernel copies chosen particles of every world (the fluid, the cloth, a point
   cloud) into one small array that comes back to the host.
 
-Fluid-cloth contact: ``sphere_newton.coupling.fluid_cloth.FluidClothCoupling`` (swept particle-triangle
-XPBD contacts, two-way), registered in ``SolverSPH.substep_hooks`` so it runs inside every fluid substep, with
-``before_cloth``/``after_cloth`` around the cloth's step, lock-step (one cloth step per fluid substep): the
-order of ``sphere_newton.coupling.SceneStepper``.
+Fluid-cloth contact: ``FluidClothCoupling`` (swept particle-triangle XPBD contacts, two-way), which
+``SceneStepper`` registers in ``SolverSPH.substep_hooks`` so it runs inside every fluid substep, with
+``before_cloth``/``after_cloth`` around the cloth's step, lock-step (one cloth step per fluid substep).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -44,11 +43,8 @@ import warp as wp
 import newton
 from sphere_newton import SimulationDivergedError, SolverSPH, SPHConfig
 from sphere_newton.cloth import ClothConfig, SolverClothXPBD
-
-from sphere_newton.coupling.fluid_cloth import FluidClothCoupling
-from sphere_newton.coupling.fluid_rigid import FluidRigidCoupling
-from sphere_newton.coupling.stepper import step_rigid
-from sphere_newton.scene.bodies import make_rigid_solver
+from sphere_newton.coupling import SceneStepper
+from sphere_newton.scene import Emitter, add_emitter, add_fluid_block, make_rigid_solver
 
 ACTIVE = int(newton.ParticleFlags.ACTIVE)
 
@@ -97,40 +93,6 @@ def set_body_targets(
         return
     target_q[k] = prev[k] + (target[k] - prev[k]) * alpha
     target_qd[k] = (target[k] - prev[k]) * inv_control_dt
-
-
-@wp.kernel
-def emit_particles(
-    particles: wp.array[wp.int32],  # [N * E]
-    t_emit: wp.array[float],  # [E]
-    origin: wp.array[wp.vec3],  # [E] position at emission (nozzle point + lattice offset), world frame
-    velocity: wp.vec3,
-    shift: wp.array[wp.vec3],  # [N] per-world offset of the nozzle
-    world_time: wp.array[float],
-    emitted: wp.array[wp.int32],  # [N * E]
-    flags: wp.array[wp.int32],
-    x: wp.array[wp.vec3],
-    v: wp.array[wp.vec3],
-):
-    k = wp.tid()
-    per_world = t_emit.shape[0]
-    w = k / per_world
-    e = k % per_world
-    if emitted[k] != 0:
-        return
-    age = world_time[w] - t_emit[e]
-    if age < 0.0:
-        return
-    i = particles[k]
-    x[i] = origin[e] + shift[w] + velocity * age
-    v[i] = velocity
-    flags[i] = flags[i] | 1  # ParticleFlags.ACTIVE
-    emitted[k] = 1
-
-
-@wp.kernel
-def advance_clock(dt: float, world_time: wp.array[float]):
-    world_time[wp.tid()] += dt
 
 
 @wp.kernel
@@ -228,35 +190,7 @@ def reset_particles(
     pressure[i] = 0.0
 
 
-@wp.kernel
-def reset_world_arrays(
-    mask: wp.array[wp.int32],
-    per_world: int,
-    ints: wp.array[wp.int32],
-):
-    k = wp.tid()
-    if mask[k / per_world] != 0:
-        ints[k] = 0
-
-
-@wp.kernel
-def reset_clock(mask: wp.array[wp.int32], world_time: wp.array[float]):
-    w = wp.tid()
-    if mask[w] != 0:
-        world_time[w] = 0.0
-
-
 # ---------------------------------------------------------------------------------------------------- building
-@dataclass
-class Emitter:
-    """A nozzle that switches on pre-allocated inactive fluid particles, layer by layer (one world's)."""
-
-    particles: np.ndarray  # local particle indices
-    t_emit: np.ndarray  # emission time of each [s]
-    origin: np.ndarray  # position at emission of each (E x 3)
-    velocity: tuple[float, float, float]
-
-
 @dataclass
 class WorldBuilder:
     """What a task adds to one world; ``builder`` is a Newton ``ModelBuilder`` for that world alone."""
@@ -301,48 +235,19 @@ class WorldBuilder:
         return body
 
     def add_fluid_lattice(self, lower, upper, density: float = 1000.0) -> range:
-        from sphere_newton.scene import add_fluid_block
-
         r = add_fluid_block(self.builder, lower, upper, self.spacing, density=density)
         self.fluid.extend(r)
         return r
 
     def add_emitter(self, origin, velocity, radius: float, duration: float, start: float = 0.0,
                     density: float = 1000.0) -> Emitter:
-        """A round nozzle at ``origin`` shooting ``velocity`` for ``duration`` s (particles pre-allocated)."""
-        from sphere_newton.scene import particle_mass
-
-        b = self.builder
-        SolverSPH.register_custom_attributes(b)
-        vel = np.asarray(velocity, np.float64)
-        speed = float(np.linalg.norm(vel))
-        d = vel / speed
-        helper = np.array([1.0, 0.0, 0.0]) if abs(d[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        e1 = np.cross(d, helper)
-        e1 /= np.linalg.norm(e1)
-        e2 = np.cross(d, e1)
-        s = self.spacing
-        m = int(math.ceil(radius / s)) + 1
-        offsets = [a * s * e1 + c * s * e2 for a in range(-m, m + 1) for c in range(-m, m + 1)
-                   if (a * a + c * c) * s * s <= radius * radius]
-        layer_dt = s / speed
-        layers = max(1, int(math.floor(duration / layer_dt + 1e-6)) + 1)
-        o = np.asarray(origin, np.float64)
-        origin_e = np.array([o + off for _ in range(layers) for off in offsets])
-        t_emit = np.array([start + layer * layer_dt for layer in range(layers) for _ in offsets])
-        n = len(origin_e)
-        # parked (inactive) below the domain floor's level is irrelevant: inactive particles are ignored
-        parked = [tuple(p - d * s * (1 + k // len(offsets))) for k, p in enumerate(origin_e)]
-        first = b.particle_count
-        mass = particle_mass(s, density)
-        b.add_particles(pos=parked, vel=[tuple(vel)] * n, mass=[mass] * n, radius=[0.5 * s] * n, flags=[0] * n,
-                        custom_attributes={"sph:rest_density": [float(density)] * n,
-                                           "sph:support_radius": [2.0 * s] * n,
-                                           "sph:spacing": [float(s)] * n})
-        ids = np.arange(first, first + n)
-        self.fluid.extend(ids.tolist())
-        self.emitter = Emitter(ids, t_emit, origin_e, tuple(float(a) for a in vel))
-        return self.emitter
+        """A round nozzle at ``origin`` shooting ``velocity`` for ``duration`` s (particles pre-allocated, a
+        lattice point on the nozzle's centre; :func:`sphere_newton.scene.add_emitter`)."""
+        e = add_emitter(self.builder, origin, velocity, radius, self.spacing, duration, start=start, density=density,
+                        centred=True)
+        self.fluid.extend(range(e.first, e.first + e.count))
+        self.emitter = e
+        return e
 
     def add_cloth(self, center, size: tuple[float, float], cells: tuple[int, int], areal_density: float,
                   radius: float) -> list[int]:
@@ -462,7 +367,6 @@ class BatchedSim:
         self.fluid.fixed_substeps = 1
         self.fluid_config = self.fluid.config
         self.cloth = None
-        self.coupling = None
         self.cloth_per_world = len(wb.cloth)
         if wb.cloth:
             self.cloth = SolverClothXPBD(model, cloth_config or ClothConfig())
@@ -471,9 +375,6 @@ class BatchedSim:
             if not np.array_equal(self.cloth_local, np.arange(first, first + len(wb.cloth))):
                 raise RuntimeError("cloth particles must be contiguous in a world")
             self.cloth_ids = wp.array(per_world(self.cloth_local), dtype=wp.int32, device=dev)
-            # two-way swept contact inside every fluid substep (the fluid's hook), and around each cloth step
-            self.coupling = FluidClothCoupling(self.fluid, self.cloth, iterations=int(contact_iterations))
-            self.fluid.substep_hooks.append(self.coupling)
         # handles
         self.num_handles = H = len(wb.handles)
         if H:
@@ -491,8 +392,6 @@ class BatchedSim:
         # the actuated body (one per world): SolverMuJoCo steps it, FluidRigidCoupling gives it the fluid's force
         self.has_body = wb.body is not None
         self.rigid = None
-        self.rigid_coupling = None
-        self.control = model.control()
         if self.has_body:
             if self.bodies_per_world != 1 or model.joint_coord_count != 3 * N:
                 raise RuntimeError("one actuated body per world (WorldBuilder.add_actuated_body) is supported")
@@ -503,20 +402,17 @@ class BatchedSim:
             self._body_target = wp.array(self.body_pose.reshape(-1), dtype=wp.float32, device=dev)
             # MuJoCo-Warp on every device: MuJoCo's C library (use_mujoco_cpu) simulates one world only
             self.rigid = make_rigid_solver(model, disable_contacts=True, use_mujoco_cpu=False)
-            self.rigid_coupling = FluidRigidCoupling(self.fluid, model)
-            self.fluid.substep_hooks.append(self.rigid_coupling)
-            self._rigid_out = model.state()
-        # emitter
-        self.emitter = wb.emitter
-        if self.emitter is not None:
-            e = self.emitter
-            self._emit_ids = wp.array(per_world(e.particles), dtype=wp.int32, device=dev)
-            self._emit_t = wp.array(e.t_emit.astype(np.float32), dtype=float, device=dev)
-            self._emit_origin = wp.array(e.origin.astype(np.float32), dtype=wp.vec3, device=dev)
-            self._emitted = wp.zeros(N * len(e.particles), dtype=wp.int32, device=dev)
-        self.world_time = wp.zeros(N, dtype=float, device=dev)
+        # the emitter: one nozzle in every world, on the world's own clock
+        self.emitter = wb.emitter.replicate(N, P, device=dev) if wb.emitter is not None else None
+        # SceneStepper runs the coupled step: two-way swept fluid-cloth contact inside every fluid substep (the
+        # fluid's hook) and around each cloth step, the fluid's wrench on the body, the emitter, the clocks
+        self.stepper = SceneStepper(model, fluid=self.fluid, frame_dt=self.control_dt, substeps=self.substeps,
+                                    cloth=self.cloth, rigid=self.rigid,
+                                    emitters=[self.emitter] if self.emitter is not None else [],
+                                    contact_iterations=int(contact_iterations), world_clocks=True)
+        self.coupling = self.stepper.fluid_cloth
+        self.control = self.stepper.control
         self._shift = wp.zeros(N, dtype=wp.vec3, device=dev)
-        self.state = model.state()
         if self.has_body:
             newton.eval_fk(model, self.state.joint_q, self.state.joint_qd, self.state)
         self._q0 = wp.clone(self.state.particle_q)
@@ -556,12 +452,6 @@ class BatchedSim:
                           self._shift, state.particle_q,
                           state.particle_qd, model.particle_flags, state.sph.density, state.sph.pressure],
                   device=self.device)
-        if self.emitter is not None:
-            wp.launch(reset_world_arrays, dim=self._emitted.shape[0],
-                      inputs=[m, len(self.emitter.particles), self._emitted], device=self.device)
-        wp.launch(reset_clock, dim=self.num_worlds, inputs=[m, self.world_time], device=self.device)
-        particle_mask = np.repeat(mask, self.particles_per_world)
-        self.fluid.reset_particles(particle_mask)
         if self.num_handles:
             self.handle_pos[mask] = self.handle_home[mask]
             for arr in (self._handle_prev, self._handle_target):
@@ -583,7 +473,8 @@ class BatchedSim:
             newton.eval_fk(self.model, state.joint_q, state.joint_qd, state)
         self.resets += mask
         self._set_kinematics(1.0, m)
-        self._sync_coupling()
+        # clocks, emitter (its nozzle shifted with the fluid), the fluid's warm start, the contact's reference
+        self.stepper.reset_worlds(mask, self._shift.numpy())
 
     # ------------------------------------------------------------------ stepping
     def _set_kinematics(self, alpha: float, mask: wp.array | None = None) -> None:
@@ -609,63 +500,22 @@ class BatchedSim:
         return False
 
     def _substeps(self, stop_on_flag: bool = False) -> None:
-        """One control step of substeps; with ``stop_on_flag`` (diagnosis of a blow-up: one host read per
-        substep) it stops right after the fluid substep in which the solver flags divergence, so the worlds can
-        be judged as they were then (the fluid freezes once flagged, while cloth and bodies would go on)."""
-        h = self.control_dt / self.substeps
-        state = self.state
-        dev = self.device
-        for k in range(self.substeps):
-            self._set_kinematics((k + 1) / self.substeps)
-            if self.emitter is not None:
-                wp.launch(emit_particles, dim=self._emit_ids.shape[0],
-                          inputs=[self._emit_ids, self._emit_t, self._emit_origin, wp.vec3(*self.emitter.velocity),
-                                  self._shift, self.world_time, self._emitted, self.model.particle_flags,
-                                  state.particle_q,
-                                  state.particle_qd], device=dev)
-            if self.rigid_coupling is not None:
-                self.rigid_coupling.begin()
-            self.fluid.step(state, state, None, None, h)  # one substep of h (fixed): lock-step with the cloth
-            if stop_on_flag and self._fluid_flagged():
-                return
-            if self.cloth is not None:  # lock-step: the cloth after every fluid substep (SceneStepper's order)
-                self.coupling.before_cloth(state)
-                self.cloth.step(state, state, None, None, h)
-                self.coupling.after_cloth(state, h)
-            if self.rigid is not None:  # the body after the fluid, with the fluid's wrench (SceneStepper's order)
-                state.body_f.zero_()
-                self.rigid_coupling.apply(state, h)
-                step_rigid(self.rigid, state, self._rigid_out, self.control, h)
-            wp.launch(advance_clock, dim=self.num_worlds, inputs=[h, self.world_time], device=dev)
+        """One control step: ``substeps`` coupled steps of the stepper, the handles and body targets moved before
+        each. With ``stop_on_flag`` (diagnosis of a blow-up: one host read per substep) it stops right after the
+        fluid substep in which the solver flags divergence, so the worlds can be judged as they were then (the
+        fluid freezes once flagged, while cloth and bodies would go on)."""
+        n = self.substeps
+        self.stepper.advance(self.control_dt, n, before_step=lambda k: self._set_kinematics((k + 1) / n),
+                             stop=self._fluid_flagged if stop_on_flag else None)
 
-    def _snapshot(self):
-        s = self.state
-        snap = [wp.clone(s.particle_q), wp.clone(s.particle_qd), wp.clone(self.model.particle_flags),
-                wp.clone(self.world_time)]
-        snap.append(wp.clone(self._emitted) if self.emitter is not None else None)
-        snap.append([wp.clone(getattr(s, a)) for a in ("body_q", "body_qd", "joint_q", "joint_qd")]
-                    if self.has_body else None)
-        snap.append(self.fluid.save_particle_state())
-        return snap
+    @property
+    def state(self) -> newton.State:
+        return self.stepper.state
 
-    def _restore(self, snap) -> None:
-        s = self.state
-        wp.copy(s.particle_q, snap[0])
-        wp.copy(s.particle_qd, snap[1])
-        wp.copy(self.model.particle_flags, snap[2])
-        wp.copy(self.world_time, snap[3])
-        if snap[4] is not None:
-            wp.copy(self._emitted, snap[4])
-        if snap[5] is not None:
-            for a, saved in zip(("body_q", "body_qd", "joint_q", "joint_qd"), snap[5], strict=True):
-                wp.copy(getattr(s, a), saved)
-        self.fluid.restore_particle_state(snap[6])
-        self._sync_coupling()
-
-    def _sync_coupling(self) -> None:
-        """The coupling's reference positions (where the cloth was after the last substep) = the state now."""
-        if self.coupling is not None:
-            wp.copy(self.coupling.x_before_cloth, self.state.particle_q)
+    @property
+    def world_time(self) -> wp.array:
+        """Simulated time of each world since its reset [s] (device array; :meth:`time` reads it)."""
+        return self.stepper.world_time
 
     def _measure(self):
         for a in (self._health_bad, self._health_speed, self._health_ratio, self._cloth_bad, self._cloth_speed):
@@ -699,7 +549,7 @@ class BatchedSim:
             if body_targets is not None:
                 self.body_pose = np.asarray(body_targets, np.float32).reshape(N, 3).copy()
             self._body_target.assign(self.body_pose.reshape(-1))
-        snap = self._snapshot()
+        snap = self.stepper.snapshot()
         handles_before = self.handle_pos.copy() if self.num_handles else None
         prev_before = self._handle_prev.numpy() if self.num_handles else None
         body_before = self.body_pose.copy() if self.has_body else None
@@ -726,7 +576,7 @@ class BatchedSim:
             # the solver's model-wide flag: roll every world back, run the step again up to the flagged substep
             # to see which world(s) blew up, reset them, roll back again and run the step for the others
             solver_flag = True
-            self._restore(snap)
+            self.stepper.restore(snap)
             self.fluid.clear_divergence()
             self._restore_targets(handles_before, prev_before, body_before, body_prev_before)
             self._substeps(stop_on_flag=True)
@@ -748,7 +598,7 @@ class BatchedSim:
                 cause[w] = f"fluid solver: {fired.cause} (world nearest the limits)" if not bad[w] else \
                     f"fluid solver: {fired.cause} (non-finite state)"
             reset |= culprit
-            self._restore(snap)
+            self.stepper.restore(snap)
             self.fluid.clear_divergence()
             self._restore_targets(handles_before, prev_before, body_before, body_prev_before)
             self._reset_in_step(reset)
@@ -797,7 +647,7 @@ class BatchedSim:
         """Fluid particles emitted so far in each world (N)."""
         if self.emitter is None:
             return np.full(self.num_worlds, self.fluid_per_world, np.int64)
-        return self._emitted.numpy().reshape(self.num_worlds, -1).sum(axis=1)
+        return self.emitter.emitted_per_world()
 
     def time(self) -> np.ndarray:
         """Simulated time of each world since its reset [s]."""

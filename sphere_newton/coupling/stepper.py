@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 
 import numpy as np
 import warp as wp
@@ -15,6 +16,18 @@ import newton
 from ..sph.diagnostics import SimulationDivergedError
 from .fluid_cloth import FluidClothCoupling
 from .fluid_rigid import FluidRigidCoupling
+
+
+@wp.kernel
+def advance_clocks(dt: float, clock: wp.array[float]):
+    clock[wp.tid()] += dt
+
+
+@wp.kernel
+def reset_clocks(mask: wp.array[wp.int32], clock: wp.array[float]):
+    w = wp.tid()
+    if mask[w] != 0:
+        clock[w] = 0.0
 
 
 def step_rigid(solver, state: newton.State, scratch: newton.State, control: newton.Control, dt: float) -> None:
@@ -40,6 +53,11 @@ class SceneStepper:
     the bodies step under the fluid's wrench. With fluid-cloth coupling the coupled step is cut into pieces of
     the fluid's last CFL step (lock-step: one cloth step per fluid substep, host-scheduled).
 
+    :meth:`step` advances a frame; :meth:`advance` a given time in a given number of coupled steps (a batch of
+    worlds on fixed steps, as the Gymnasium environments run), with a hook before each step (kinematic
+    handles, body targets); :meth:`snapshot`/:meth:`restore` roll the scene back and :meth:`reset_worlds`
+    starts some worlds over.
+
     Args:
         model: The Newton model.
         fluid: The fluid solver (``None`` for a scene without fluid).
@@ -51,16 +69,19 @@ class SceneStepper:
             ``SPHConfig.adaptive_dt=False`` this is the fixed fluid time step).
         cloth: The cloth solver (:class:`~sphere_newton.cloth.SolverClothXPBD`) or ``None``.
         rigid: The rigid-body solver (e.g. ``newton.solvers.SolverMuJoCo``) or ``None``.
-        emitters: :class:`~sphere_newton.scene.emitter.Emitter` objects to run before each step.
+        emitters: :class:`~sphere_newton.scene.emitter.Emitter` objects to run before each step: host-scheduled
+            ones from :attr:`time`, replicated ones (``Emitter.replicate``) from the per-world clocks.
         two_way: Couple the fluid with cloth and bodies both ways (False: the fluid sees bodies one way and
             ignores the cloth).
         contact_iterations: Fluid-cloth contact iterations per fluid substep.
         rigid_substeps: Rigid-solver ``step`` calls per frame (spread over the coupled steps, at least one each).
+        world_clocks: Keep a clock per world (:attr:`world_time`, reset by :meth:`reset_worlds`); replicated
+            emitters need them.
     """
 
     def __init__(self, model: newton.Model, fluid=None, frame_dt: float = 1.0 / 60.0, capture: bool = False,
                  substeps: int = 1, cloth=None, rigid=None, emitters=(), two_way: bool = True,
-                 contact_iterations: int = 3, rigid_substeps: int = 1):
+                 contact_iterations: int = 3, rigid_substeps: int = 1, world_clocks: bool = False):
         if not frame_dt > 0.0:
             raise ValueError(f"frame_dt must be positive; got {frame_dt!r}")
         for name, value in (("substeps", substeps), ("rigid_substeps", rigid_substeps)):
@@ -75,11 +96,15 @@ class SceneStepper:
         self.emitters = list(emitters)
         if capture and self.emitters:
             raise ValueError("capture cannot be used with emitters (they schedule layers on the host)")
+        if any(e.worlds for e in self.emitters) and not world_clocks:
+            raise ValueError("replicated emitters (Emitter.replicate) run on per-world clocks: pass world_clocks=True")
         self.frame_dt = float(frame_dt)
         self.state = model.state()
         self.control = model.control()
         self.frame = 0
         self.time = 0.0
+        self.world_time = wp.zeros(model.world_count, dtype=float, device=model.device) if world_clocks else None
+        """Simulated time of each world since its reset [s] (``world_clocks``), else None."""
         self.step_time = 0.0  # wall-clock seconds of the last frame
         self.graph = None
         self.capture = capture
@@ -116,14 +141,21 @@ class SceneStepper:
                 raise SimulationDivergedError(self.frame, "non-finite body poses (NaN/inf)", f"frame {self.frame}",
                                               ("nan",))
 
-    def _coupled_step(self, dt: float) -> None:
+    def _coupled_step(self, dt: float, stop: Callable[[], bool] | None = None) -> bool:
+        """One coupled step of ``dt`` (the order in the class doc); with ``stop``, asked right after the fluid
+        stepped, True ends the step there (cloth, bodies and clocks not advanced) and returns False."""
         state = self.state
         for e in self.emitters:
-            e.emit(self.model, state, self.time + dt)
+            if e.worlds:
+                e.emit_worlds(self.model, state, self.world_time, dt)
+            else:
+                e.emit(self.model, state, self.time + dt)
         if self.fluid_rigid is not None:
             self.fluid_rigid.begin()
         if self.fluid is not None:
             self.fluid.step(state, state, self.control, None, dt)
+            if stop is not None and stop():
+                return False
         if self.cloth is not None:
             if self.fluid_cloth is not None:
                 self.fluid_cloth.before_cloth(state)
@@ -139,7 +171,85 @@ class SceneStepper:
             parts = max(1, math.ceil(self.rigid_substeps / self.substeps))
             for _ in range(parts):
                 step_rigid(self.rigid, state, out, self.control, dt / parts)
+        if self.world_time is not None:
+            wp.launch(advance_clocks, dim=len(self.world_time), inputs=[dt, self.world_time], device=self.model.device)
         self.time += dt
+        return True
+
+    def advance(self, dt: float, steps: int = 1, before_step: Callable[[int], None] | None = None,
+                stop: Callable[[], bool] | None = None) -> bool:
+        """Advance ``dt`` [s] in ``steps`` coupled steps of exactly ``dt / steps`` each (no CFL pieces: with
+        ``SPHConfig.adaptive_dt`` off and ``fluid.fixed_substeps = 1`` each is one fluid substep, lock-step with
+        the cloth). ``before_step(k)`` runs before step ``k`` (e.g. moves kinematic handles and body targets);
+        ``stop()``, if given, is asked after each fluid substep, and True ends the advance there (returns
+        False). Unlike :meth:`step` it neither counts a frame nor checks for divergence: the caller does."""
+        if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+            raise ValueError(f"steps must be a positive integer; got {steps!r}")
+        h = float(dt) / steps
+        for k in range(steps):
+            if before_step is not None:
+                before_step(k)
+            if not self._coupled_step(h, stop):
+                return False
+        return True
+
+    def snapshot(self) -> dict:
+        """Device copies of everything a coupled step changes (particles and their flags, bodies and joints,
+        the fluid's warm start, emitters, clocks), for :meth:`restore`."""
+        s = self.state
+        snap = {"particles": [wp.clone(a) for a in (s.particle_q, s.particle_qd, self.model.particle_flags)],
+                "emitters": [e.save_state() for e in self.emitters], "time": self.time}
+        if self.rigid is not None:
+            snap["bodies"] = [wp.clone(getattr(s, a)) for a in ("body_q", "body_qd", "joint_q", "joint_qd")
+                              if getattr(s, a) is not None]
+        if self.world_time is not None:
+            snap["world_time"] = wp.clone(self.world_time)
+        if self.fluid is not None:
+            snap["fluid"] = self.fluid.save_particle_state()
+        return snap
+
+    def restore(self, snap: dict) -> None:
+        """Put the scene back as :meth:`snapshot` saw it: the steps after it repeat exactly."""
+        s = self.state
+        for dst, src in zip((s.particle_q, s.particle_qd, self.model.particle_flags), snap["particles"], strict=True):
+            wp.copy(dst, src)
+        for e, saved in zip(self.emitters, snap["emitters"], strict=True):
+            e.restore_state(saved)
+        self.time = snap["time"]
+        if "bodies" in snap:
+            names = [a for a in ("body_q", "body_qd", "joint_q", "joint_qd") if getattr(s, a) is not None]
+            for a, saved in zip(names, snap["bodies"], strict=True):
+                wp.copy(getattr(s, a), saved)
+        if "world_time" in snap:
+            wp.copy(self.world_time, snap["world_time"])
+        if "fluid" in snap:
+            self.fluid.restore_particle_state(snap["fluid"])
+        self._sync_contacts()
+
+    def reset_worlds(self, mask, emitter_offsets=None) -> None:
+        """Start the worlds where ``mask`` (host, one per world) is true over, after the caller has put their
+        particles and bodies back: their clocks to 0, their replicated emitters to no layer out (nozzles moved
+        by ``emitter_offsets``, worlds x 3, if given), the fluid's warm start of their particles forgotten
+        (``SolverSPH.reset_particles``), and the fluid-cloth contact's reference taken from the state now."""
+        mask = np.asarray(mask, bool).reshape(-1)
+        if not mask.any():
+            return
+        device = self.model.device
+        mask_wp = wp.array(mask.astype(np.int32), dtype=wp.int32, device=device)
+        if self.world_time is not None:
+            wp.launch(reset_clocks, dim=len(self.world_time), inputs=[mask_wp, self.world_time], device=device)
+        for e in self.emitters:
+            if e.worlds:
+                e.reset_worlds(mask_wp, emitter_offsets)
+        if self.fluid is not None:
+            world = self.model.particle_world.numpy()
+            self.fluid.reset_particles((world >= 0) & mask[np.maximum(world, 0)])
+        self._sync_contacts()
+
+    def _sync_contacts(self) -> None:
+        """The fluid-cloth contact's reference positions (where the cloth was after its last step) = now."""
+        if self.fluid_cloth is not None:
+            self.fluid_cloth.before_cloth(self.state)
 
     def _simulate(self) -> None:
         for _ in range(self.substeps):

@@ -5,6 +5,10 @@
 and returns an :class:`Emitter`; after ``finalize`` the scene stepper calls :meth:`Emitter.emit` before each
 step. A layer is a disc of particles on a square lattice across the nozzle; layer ``L`` leaves the nozzle at
 ``start + L spacing / speed`` and is placed where it has flown to by the end of the emitting call.
+
+One :class:`Emitter` serves one world, scheduled on the host from the stepper's time (:meth:`Emitter.emit`), or
+the same nozzle in every world of a replicated model (:meth:`Emitter.replicate`), scheduled on the device from
+per-world clocks (:meth:`Emitter.emit_worlds`), each world reset on its own (:meth:`Emitter.reset_worlds`).
 """
 
 from __future__ import annotations
@@ -47,6 +51,77 @@ def activate_layers(
     flags[i] = flags[i] | ACTIVE
 
 
+@wp.func
+def layers_due(t: float, start: float, layer_dt: float, layers: int) -> int:
+    """How many layers have left the nozzle by time ``t`` (as :meth:`Emitter.emit` counts them)."""
+    if t < start:
+        return 0
+    return wp.min(layers, int(wp.floor((t - start) / layer_dt + 1.0e-6)) + 1)
+
+
+@wp.kernel
+def activate_due_layers(
+    first: int,
+    world_stride: int,
+    layers: int,
+    layer_size: int,
+    offsets: wp.array[wp.vec3],
+    origin: wp.vec3,
+    velocity: wp.vec3,
+    layer_dt: float,
+    start: float,
+    clock: wp.array[float],  # [worlds] the time of each world
+    lead: float,  # emit for clock + lead (the end of the coming step)
+    world_offset: wp.array[wp.vec3],  # [worlds] where each world's nozzle is moved to
+    emitted: wp.array[wp.int32],  # [worlds] layers already out
+    flags: wp.array[wp.int32],
+    x: wp.array[wp.vec3],
+    v: wp.array[wp.vec3],
+):
+    tid = wp.tid()
+    per_world = layers * layer_size
+    w = tid / per_world
+    k = tid % per_world
+    layer = k / layer_size
+    t = clock[w] + lead
+    if layer < emitted[w] or layer >= layers_due(t, start, layer_dt, layers):
+        return
+    i = w * world_stride + first + k
+    age = t - (start + float(layer) * layer_dt)
+    x[i] = origin + world_offset[w] + offsets[k % layer_size] + velocity * age
+    v[i] = velocity
+    flags[i] = flags[i] | ACTIVE
+
+
+@wp.kernel
+def count_due_layers(
+    start: float,
+    layer_dt: float,
+    layers: int,
+    clock: wp.array[float],
+    lead: float,
+    emitted: wp.array[wp.int32],
+):
+    w = wp.tid()
+    emitted[w] = wp.max(emitted[w], layers_due(clock[w] + lead, start, layer_dt, layers))
+
+
+@wp.kernel
+def reset_world_emitters(
+    mask: wp.array[wp.int32],
+    offset: wp.array[wp.vec3],
+    set_offset: int,
+    emitted: wp.array[wp.int32],
+    world_offset: wp.array[wp.vec3],
+):
+    w = wp.tid()
+    if mask[w] == 0:
+        return
+    emitted[w] = 0
+    if set_offset != 0:
+        world_offset[w] = offset[w]
+
+
 @dataclass
 class Emitter:
     """A nozzle that switches on pre-allocated fluid particles (see :func:`add_emitter`)."""
@@ -68,9 +143,15 @@ class Emitter:
     """Seconds between layers (None: ``spacing / |velocity|``, a solid jet)."""
     name: str = "emitter"
     """A label (the viewer's rate control shows it)."""
+    worlds: int = 0
+    """Worlds the emitter runs in, device-scheduled (:meth:`replicate`); 0: one world, host-scheduled."""
+    world_stride: int = 0
+    """Particles per world: world ``w``'s copy of the emitter starts at ``first + w world_stride``."""
     _offsets: wp.array | None = None
     _new_interval: float | None = None  # a rate change, applied at the next emit()
     _start0: float | None = None  # the start before any rate change (reset() goes back to it)
+    _emitted: wp.array | None = None  # [worlds] layers out in each world (replicated emitters)
+    _world_offset: wp.array | None = None  # [worlds] nozzle offset of each world
 
     @property
     def count(self) -> int:
@@ -94,7 +175,10 @@ class Emitter:
 
     def set_rate(self, rate: float) -> None:
         """Change the volume flow [m^3/s] from the next emission on (0 stops the nozzle); the layers already
-        out stay where they are. Raises ``ValueError`` for a negative or non-finite rate."""
+        out stay where they are. Raises ``ValueError`` for a negative or non-finite rate, and for a replicated
+        emitter (its worlds keep the rate they were built with)."""
+        if self.worlds:
+            raise ValueError("a replicated emitter (Emitter.replicate) keeps its rate")
         if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate >= 0.0):
             raise ValueError(f"emitter rate must be a finite number >= 0 m^3/s; got {rate!r}")
         self._new_interval = math.inf if rate == 0.0 else self.layer_size * self.spacing**3 / float(rate)
@@ -134,14 +218,67 @@ class Emitter:
         if self._start0 is not None:
             self.start = self._start0
 
+    # ------------------------------------------------------------------ one nozzle in every world
+    def replicate(self, worlds: int, world_stride: int, device=None) -> Emitter:
+        """This (one world's, not yet emitting) emitter in ``worlds`` worlds of a replicated model, world ``w``'s
+        particles ``w world_stride`` indices later, each world on its own clock (:meth:`emit_worlds`)."""
+        if isinstance(worlds, bool) or not isinstance(worlds, int) or worlds < 1:
+            raise ValueError(f"worlds must be a positive integer; got {worlds!r}")
+        e = Emitter(self.first, self.layers, self.layer_size, self.origin, self.velocity, self.spacing, self.start,
+                    self.offsets, interval=self.interval, name=self.name, worlds=worlds,
+                    world_stride=int(world_stride))
+        e._offsets = wp.array(self.offsets, dtype=wp.vec3, device=device)
+        e._emitted = wp.zeros(worlds, dtype=wp.int32, device=device)
+        e._world_offset = wp.zeros(worlds, dtype=wp.vec3, device=device)
+        return e
 
-def nozzle_offsets(radius: float, spacing: float, width: float | None, e1, e2) -> np.ndarray:
+    def emit_worlds(self, model: newton.Model, state: newton.State, clock: wp.array, lead: float = 0.0) -> None:
+        """Switch on, in every world ``w``, the layers due by ``clock[w] + lead`` [s] (device-scheduled: two
+        launches, no host read; a replicated emitter)."""
+        if not self.worlds:
+            raise ValueError("emit_worlds needs a replicated emitter (Emitter.replicate)")
+        layer_dt = self.layer_dt
+        wp.launch(activate_due_layers, dim=self.worlds * self.count,
+                  inputs=[self.first, self.world_stride, self.layers, self.layer_size, self._offsets,
+                          wp.vec3(*self.origin), wp.vec3(*self.velocity), layer_dt, self.start, clock, float(lead),
+                          self._world_offset, self._emitted, model.particle_flags, state.particle_q,
+                          state.particle_qd], device=model.device)
+        wp.launch(count_due_layers, dim=self.worlds,
+                  inputs=[self.start, layer_dt, self.layers, clock, float(lead), self._emitted], device=model.device)
+
+    def reset_worlds(self, mask: wp.array, offsets: np.ndarray | None = None) -> None:
+        """No layer out in the worlds where ``mask`` (device int32, one per world) is non-zero; ``offsets``
+        (worlds x 3) moves those worlds' nozzles (None: they stay where they are)."""
+        set_offset = offsets is not None
+        offset = (wp.array(np.asarray(offsets, np.float32).reshape(self.worlds, 3), dtype=wp.vec3,
+                           device=self._emitted.device) if set_offset else self._world_offset)
+        wp.launch(reset_world_emitters, dim=self.worlds, inputs=[mask, offset, int(set_offset), self._emitted,
+                                                                 self._world_offset], device=self._emitted.device)
+
+    def emitted_per_world(self) -> np.ndarray:
+        """Particles switched on so far in each world (replicated emitter; one host read)."""
+        return self._emitted.numpy().astype(np.int64) * self.layer_size
+
+    def save_state(self):
+        """What :meth:`restore_state` puts back: the layers out (per world for a replicated emitter)."""
+        return wp.clone(self._emitted) if self.worlds else (self.emitted, self.start, self.interval)
+
+    def restore_state(self, saved) -> None:
+        if self.worlds:
+            wp.copy(self._emitted, saved)
+        else:
+            self.emitted, self.start, self.interval = saved
+
+
+def nozzle_offsets(radius: float, spacing: float, width: float | None, e1, e2, centred: bool = False) -> np.ndarray:
     """One layer of a nozzle: a disc of ``radius`` (``width`` None) or a ``width`` x ``2 radius`` slot (long
-    side along ``e1``) on a square lattice of ``spacing`` spanned by ``e1`` and ``e2``; at least one point."""
+    side along ``e1``) on a square lattice of ``spacing`` spanned by ``e1`` and ``e2``; at least one point. A
+    disc's lattice has the nozzle's centre between four points, or on a point with ``centred``."""
     e1, e2 = np.asarray(e1, np.float64), np.asarray(e2, np.float64)
     if width is None:
         m = int(math.ceil(radius / spacing))
-        pts = [(a + 0.5, b + 0.5) for a in range(-m - 1, m + 1) for b in range(-m - 1, m + 1)]
+        half = 0.0 if centred else 0.5
+        pts = [(a + half, b + half) for a in range(-m - 1, m + 2) for b in range(-m - 1, m + 2)]
         offsets = [a * spacing * e1 + b * spacing * e2 for a, b in pts if (a * a + b * b) * spacing**2 <= radius**2]
     else:
         na = max(1, int(round(width / spacing)))
@@ -168,6 +305,7 @@ def add_emitter(
     layer_dt: float | None = None,
     layers: int | None = None,
     support_ratio: float = 2.0,
+    centred: bool = False,
 ) -> Emitter:
     """Pre-allocate a jet of fluid particles leaving ``origin`` with ``velocity`` for ``duration`` seconds.
 
@@ -190,6 +328,8 @@ def add_emitter(
             given volume flow).
         layers: Layers to pre-allocate instead of the number ``duration`` gives.
         support_ratio: Kernel support radius / spacing.
+        centred: A round nozzle's lattice has a point on the nozzle's centre (False: the centre lies between
+            four points).
     """
     o = _vec3("origin", origin)
     vel = _vec3("velocity", velocity)
@@ -214,7 +354,7 @@ def add_emitter(
             raise ValueError(f"axes must be two orthonormal directions; got {axes!r}")
         if abs(float(np.cross(e1, e2) @ d)) < 1e-6:
             raise ValueError("velocity must not lie in the nozzle's plane (spanned by axes)")
-    offsets = nozzle_offsets(radius, spacing, width, e1, e2)
+    offsets = nozzle_offsets(radius, spacing, width, e1, e2, centred)
     interval = None
     if layer_dt is not None:
         if not (isinstance(layer_dt, (int, float)) and math.isfinite(layer_dt) and layer_dt > 0):
