@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 from ..sph.methods import all_methods
+from .accuracy import pareto_front
 
 METHOD_STYLE = {m.name: m.style[:2] for m in all_methods()}
 """Colour and marker of each registered pressure method's rows (``PressureMethod.style``)."""
@@ -89,8 +90,6 @@ def plot_stability(runs: list[dict], path: Path) -> bool:
 def plot_pareto(records: list[dict], path: Path) -> bool:
     """Error against wall-clock seconds per simulated second; CPU points filled, GPU points hollow and
     labelled with the card; the Pareto front of each device kind as a dashed line."""
-    from .accuracy import pareto_front
-
     plt = _pyplot()
     if plt is None:
         return False

@@ -25,19 +25,11 @@ import numpy as np
 import warp as wp
 
 import newton
-from newton.geometry import sdf_box, sdf_capsule, sdf_mesh, sdf_sphere
 
+from ..colliders import FAR, GEO_BOX, GEO_PLANE, GEO_SPHERE, gather_colliders, local_sdf
 from .viscosity import artificial_viscosity
 from .smoothing import WALL_TABLE_NODES, wall_fraction_table, wall_moment_table, wall_offset, wall_stretch
 
-GEO_PLANE = wp.constant(int(newton.GeoType.PLANE))
-GEO_SPHERE = wp.constant(int(newton.GeoType.SPHERE))
-GEO_CAPSULE = wp.constant(int(newton.GeoType.CAPSULE))
-GEO_BOX = wp.constant(int(newton.GeoType.BOX))
-GEO_MESH = wp.constant(int(newton.GeoType.MESH))
-SUPPORTED_SHAPES = (newton.GeoType.PLANE, newton.GeoType.SPHERE, newton.GeoType.CAPSULE, newton.GeoType.BOX,
-                    newton.GeoType.MESH)
-FAR = wp.constant(1.0e10)
 
 
 @wp.struct
@@ -106,23 +98,6 @@ def wall_support(c: Colliders, n: wp.vec3, d: float, h: float, g: wp.vec3) -> wp
     a = wall_moment(c.wall_moment, q)
     gn = wp.dot(n, g) * n
     return a[0] * gn + a[1] * (g - gn)
-
-
-@wp.func
-def local_sdf(geo_type: int, scale: wp.vec3, source: wp.uint64, p: wp.vec3) -> float:
-    """Signed distance of a solid shape in its own frame (negative inside)."""
-    if geo_type == GEO_PLANE:
-        return p[2]
-    if geo_type == GEO_SPHERE:
-        return sdf_sphere(p, scale[0])
-    if geo_type == GEO_CAPSULE:
-        return sdf_capsule(p, scale[0], scale[1], 2)
-    if geo_type == GEO_BOX:
-        return sdf_box(p, scale[0], scale[1], scale[2])
-    if geo_type == GEO_MESH:
-        s = wp.min(wp.min(scale[0], scale[1]), scale[2])
-        return sdf_mesh(source, wp.cw_div(p, scale), 1.0e3) * s
-    return FAR
 
 
 @wp.func
@@ -356,38 +331,20 @@ def build_colliders(model: newton.Model, kernel: str, support_ratio: float = 2.0
     Raises ``ValueError`` naming the shape for shape types the fluid cannot use as a boundary.
     """
     device = model.device
-    flags = model.shape_flags.numpy() if model.shape_count else np.zeros(0, np.int32)
+    g = gather_colliders(model, user="the SPH boundary")
+    idx = g.indices
     types = model.shape_type.numpy() if model.shape_count else np.zeros(0, np.int32)
     sph = getattr(model, "sph", None)
-    container_all = getattr(sph, "container", None)
-    container_all = container_all.numpy() if container_all is not None else np.zeros(len(flags), np.int32)
-    keep = []
-    for s in range(model.shape_count):
-        if not flags[s] & int(newton.ShapeFlags.COLLIDE_PARTICLES):
-            continue
-        if int(types[s]) not in [int(t) for t in SUPPORTED_SHAPES]:
-            label = model.shape_label[s] if getattr(model, "shape_label", None) else str(s)
-            raise ValueError(
-                f"shape {label!r} (index {s}) has type {newton.GeoType(int(types[s])).name}, which the SPH boundary "
-                f"does not support; supported: {', '.join(t.name for t in SUPPORTED_SHAPES)}"
-            )
-        keep.append(s)
-    idx = np.asarray(keep, dtype=np.int32)
-
-    def pick(arr, dtype):
-        if len(idx) == 0:
-            return wp.zeros(1, dtype=dtype, device=device)
-        return wp.array(arr.numpy()[idx], dtype=dtype, device=device)
-
     c = Colliders()
-    c.count = len(idx)
-    c.geo_type = pick(model.shape_type, wp.int32)
-    c.transform = pick(model.shape_transform, wp.transform)
-    c.body = pick(model.shape_body, wp.int32)
-    c.scale = pick(model.shape_scale, wp.vec3)
-    c.source = pick(model.shape_source_ptr, wp.uint64)
-    c.world = pick(model.shape_world, wp.int32)
-    c.container = wp.array(container_all[idx] if len(idx) else np.zeros(1, np.int32), dtype=wp.int32, device=device)
+    c.count = g.count
+    c.geo_type = g.geo_type
+    c.transform = g.transform
+    c.body = g.body
+    c.scale = g.scale
+    c.source = g.source
+    c.world = g.world
+    c.container = g.container
+    container = g.container.numpy()
     table = _wall_table(kernel, support_ratio)
     c.wall_table = wp.array(table[0].reshape(-1, 4).astype(np.float32), dtype=wp.vec4, device=device)
     c.wall_stretch = table[2]
@@ -404,7 +361,7 @@ def build_colliders(model: newton.Model, kernel: str, support_ratio: float = 2.0
         if not np.all((visc[row] >= 0.0) & (visc[row] <= 1.0)):
             raise ValueError(f"shape {label!r}: sph:wall_viscosity must be in [0, 1]; got {tuple(visc[row])}")
         plane = int(types[s]) == int(newton.GeoType.PLANE)
-        box_container = int(types[s]) == int(newton.GeoType.BOX) and container_all[s] != 0
+        box_container = int(types[s]) == int(newton.GeoType.BOX) and container[row] != 0
         if not (plane or box_container) or body[row] >= 0:
             raise ValueError(f"shape {label!r}: sph:wall_viscosity is supported on static box containers and "
                              "planes only")
