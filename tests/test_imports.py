@@ -4,6 +4,7 @@ any order; the module-level imports of sphere_newton form no cycle, between modu
 subpackages; sph/ and cloth/ know only Newton, Warp and NumPy (and never each other)."""
 
 import ast
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -27,6 +28,8 @@ def module_files() -> dict[str, Path]:
 
 
 MODULES = module_files()
+OPTIONAL = {"sphere_envs.sb3": "stable_baselines3"}
+"""Modules of an optional extra (``.[rl]``) and the package they need: imported only where it is installed."""
 
 
 def imports_of(name: str, path: Path, module_level: bool) -> set[str]:
@@ -68,7 +71,8 @@ def run_imports(names: list[str]) -> subprocess.CompletedProcess:
 
 @pytest.mark.parametrize("order", ["alphabetical", "reverse"])
 def test_every_module_imports_in_a_fresh_interpreter(order):
-    names = sorted(MODULES, reverse=order == "reverse")
+    missing = {m for m, dep in OPTIONAL.items() if importlib.util.find_spec(dep) is None}
+    names = sorted(set(MODULES) - missing, reverse=order == "reverse")
     result = run_imports(names)
     assert result.returncode == 0, result.stderr[-4000:]
 
