@@ -28,13 +28,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from collections.abc import Callable, Sequence
 
-import numpy as np
-
-from .sph import SimulationDivergedError
 from .sph.config import BOUNDARY_MODES, METHODS
 
 VIEWERS = ("null", "rerun", "usd", "gl")
@@ -104,6 +102,9 @@ def build_parser() -> argparse.ArgumentParser:
              "ViewerGL with a control panel, docs/viewer.md; needs the viewer extra). Default: null.",
     )
     run.add_argument("--paused", action="store_true", help="--viewer gl: open the window paused.")
+    run.add_argument("--surface", action="store_true",
+                     help="--viewer usd/rerun: also write the water surface each frame (Newton's particle surface, "
+                          "a triangle mesh beside the points; docs/usd.md).")
     run.add_argument(
         "--out",
         "--output-path",
@@ -158,8 +159,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _error(message: str) -> int:
-    print(f"sphere-newton: error: {message}", file=sys.stderr)
+def _error(message: str, subject: str | None = None) -> int:
+    """Print ``sphere-newton: SUBJECT: message`` (the one error style of every command) and return exit code 2."""
+    print(f"sphere-newton: {subject or 'error'}: {message}", file=sys.stderr)
     return EXIT_ERROR
 
 
@@ -178,14 +180,12 @@ def _progress_bar(total: int | None, desc: str):
 
 
 def _cmd_scenes(args: argparse.Namespace) -> int:
-    from .scene.scenes import SCENES
+    from .catalog import ASSET_DIR, SCENE_CATALOG  # the table, not the builders: no Warp, no Newton
 
-    width = max((len(name) for name in SCENES), default=0)
-    for name in sorted(SCENES):
-        spec = SCENES[name]
-        print(f"{name:<{width}}  {spec.default_particles:>8,d} particles  {spec.description}")
-    from .scene.usd_reader import ASSET_DIR
-
+    width = max((len(name) for name in SCENE_CATALOG), default=0)
+    for name in sorted(SCENE_CATALOG):
+        particles, description = SCENE_CATALOG[name]
+        print(f"{name:<{width}}  {particles:>8,d} particles  {description}")
     assets = sorted(p.name for p in ASSET_DIR.glob("*.usda"))
     print(f"USD assets ({ASSET_DIR}; 'sphere-newton run assets/NAME'): {', '.join(assets)}")
     return 0
@@ -198,10 +198,23 @@ def _make_recorder(args: argparse.Namespace, scene):
     if args.viewer == "rerun":
         from .viz.rerun import RerunRecorder
 
-        return RerunRecorder(out, scene)
+        return RerunRecorder(out, scene, surface=args.surface)
     from .viz.usd import UsdRecorder
 
-    return UsdRecorder(out, scene, num_frames=args.frames + 1)
+    return UsdRecorder(out, scene, num_frames=args.frames + 1, surface=args.surface)
+
+
+def _report_resolution(args: argparse.Namespace, scene) -> None:
+    """With ``--particles N``: say how many fluid particles were built, and why that many."""
+    if args.particles is None or scene.fluid is None:
+        return
+    built = int(scene.fluid.fluid_count) // max(1, int(scene.model.world_count))
+    why = scene.info.get("resolution") if isinstance(scene.info, dict) else None
+    if why:
+        print(f"{args.scene}: {built:,d} fluid particles for --particles {args.particles:,d}: {why}")
+    elif built != args.particles:
+        print(f"{args.scene}: {built:,d} fluid particles for --particles {args.particles:,d} (the scene's lattice "
+              f"at spacing {scene.spacing:.4g} m)")
 
 
 def _gl_builder(args: argparse.Namespace, overrides: dict):
@@ -255,17 +268,26 @@ def _build_scene(args: argparse.Namespace, overrides: dict):
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .scene.scenes import SCENES
+    from .catalog import SCENE_CATALOG
 
-    if args.scene not in SCENES and not args.scene.lower().endswith(USD_SUFFIXES):
-        return _error(f"unknown scene {args.scene!r}; available: {', '.join(sorted(SCENES))} or a USD file")
+    if args.scene not in SCENE_CATALOG and not args.scene.lower().endswith(USD_SUFFIXES):
+        return _error(f"unknown scene; available: {', '.join(sorted(SCENE_CATALOG))} or a USD file", args.scene)
     overrides = {} if args.boundary is None else {"boundary": args.boundary}
     if args.viewer == "gl" and (args.benchmark or args.out):
         return _error("--viewer gl is the interactive window: --benchmark and --out do not apply")
+    if args.surface and args.viewer not in ("usd", "rerun"):
+        return _error("--surface writes the water surface to the recording: give --viewer usd or --viewer rerun")
+    init_warp(verbose=args.verbose)
+    from .scene.usd_reader import UsdFileError  # noqa: PLC0415
+    from .sph import SimulationDivergedError  # noqa: PLC0415
+
     try:
         scene = _build_scene(args, overrides)
-    except (ValueError, RuntimeError, FileNotFoundError) as e:
-        return _error(f"cannot build scene {args.scene!r}: {e}")
+    except (UsdFileError, FileNotFoundError) as e:
+        return _error(e.message if isinstance(e, UsdFileError) else str(e), args.scene)
+    except (ValueError, RuntimeError) as e:
+        return _error(str(e), args.scene)
+    _report_resolution(args, scene)
     if args.viewer == "gl":
         return _run_gl(args, overrides, scene)
     if args.frames is None:
@@ -282,6 +304,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
               f"error {c.expected_error:.3g}, {c.seconds_per_sim_second:.3g} s per simulated s on {c.card})")
     try:
         recorder = _make_recorder(args, scene)
+    except ImportError as e:
+        return _error(f"--surface: {e}")
     except OSError as e:
         return _error(f"cannot write {args.viewer} output: {e}")
     step_times: list[float] = []
@@ -344,12 +368,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_usdcheck(args: argparse.Namespace) -> int:
+    init_warp(verbose=args.verbose)
     from .scene.usd_check import check_usd
+    from .scene.usd_reader import UsdFileError
 
     try:
         errors = check_usd(args.file)
-    except (FileNotFoundError, ValueError) as e:
-        return _error(str(e))
+    except UsdFileError as e:
+        return _error(e.message, args.file)
     for line in errors:
         print(line)
     print(f"{args.file}: {'passes' if not errors else f'{len(errors)} problem(s)'}")
@@ -357,6 +383,8 @@ def _cmd_usdcheck(args: argparse.Namespace) -> int:
 
 
 def _json_default(value):
+    import numpy as np  # noqa: PLC0415
+
     if isinstance(value, np.generic):
         return value.item()
     if isinstance(value, np.ndarray):
@@ -365,6 +393,8 @@ def _json_default(value):
 
 
 def _format_value(value) -> str:
+    import numpy as np  # noqa: PLC0415
+
     if isinstance(value, bool):
         return str(value)
     if isinstance(value, float):
@@ -375,7 +405,10 @@ def _format_value(value) -> str:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
+    init_warp(verbose=args.verbose)
     from .validation import CASES, CLOTH_CASES, COUPLED_CASES
+
+    from .sph import SimulationDivergedError  # noqa: PLC0415
 
     fixed_cases = {**CLOTH_CASES, **COUPLED_CASES}
     if args.case in fixed_cases:
@@ -393,7 +426,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         return _report_validation(args, result, time.perf_counter() - start)
     if args.case not in CASES:
         names = sorted([*CASES, *fixed_cases])
-        return _error(f"unknown validation case {args.case!r}; available: {', '.join(names)}")
+        return _error(f"unknown validation case; available: {', '.join(names)}", args.case)
     if args.accuracy is not None:
         if args.method is not None or args.particles is not None:
             return _error("give either --accuracy or --method/--particles, not both")
@@ -452,6 +485,7 @@ def _report_validation(args: argparse.Namespace, result: dict, wall: float) -> i
 def _cmd_bench(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    init_warp(verbose=args.verbose)
     from .bench import report
 
     out = Path(args.out)
@@ -557,12 +591,34 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``sphere-newton``; returns the exit code."""
-    args = build_parser().parse_args(argv)
-    import warp as wp
-
-    if not args.verbose:  # as Newton's examples' --quiet: hide Warp's banner and module-load messages
-        wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)
+    args = build_parser().parse_args(argv)  # before Warp and Newton load: --help and bad arguments answer at once
     return COMMANDS[args.command](args)
+
+
+def init_warp(verbose: bool = False) -> None:
+    """Import and initialise Warp; unless ``verbose``, quietly: no banner, no module-load lines (Newton's
+    examples' ``--quiet``) and no "Could not find or load the NVIDIA CUDA driver" on a machine without a GPU
+    (Warp's native library prints it to the process's stderr while it initialises, so stderr is closed then)."""
+    import warp as wp  # noqa: PLC0415
+
+    if verbose:
+        wp.init()
+        return
+    wp.config.quiet = True
+    wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)
+    sys.stderr.flush()
+    try:
+        saved = os.dup(2)
+    except OSError:  # no stderr file descriptor (embedded interpreters)
+        wp.init()
+        return
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            wp.init()
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
 
 
 if __name__ == "__main__":

@@ -44,6 +44,55 @@ class UsdSchemaError(ValueError):
         super().__init__(f"{where}: {message}")
 
 
+class UsdFileError(ValueError):
+    """A file that cannot be read as a USD stage at all (missing, empty, not USD, unparsable); ``message`` says
+    what is wrong in one line, without USD's internals."""
+
+    def __init__(self, path, message: str):
+        self.path = str(path)
+        self.message = message
+        super().__init__(f"{self.path}: {message}")
+
+
+class UsdFileNotFoundError(UsdFileError, FileNotFoundError):
+    """The USD file does not exist."""
+
+
+USD_MAGIC = {b"#usda": "usda", b"PXR-USDC": "usdc", b"PK\x03\x04": "usdz"}
+
+
+def check_usd_file(path: str | Path) -> Path:
+    """Raise :class:`UsdFileError` unless ``path`` is a file that starts as a USD file does (``#usda``,
+    ``PXR-USDC`` or a ``.usdz`` zip); returns it as a ``Path``."""
+    path = Path(path)
+    if not path.exists():
+        raise UsdFileNotFoundError(path, "no such file")
+    if path.is_dir():
+        raise UsdFileError(path, "is a directory, not a USD file")
+    try:
+        with open(path, "rb") as f:
+            head = f.read(16)
+    except OSError as e:
+        raise UsdFileError(path, f"cannot be read ({e.strerror or e})") from None
+    if not head:
+        raise UsdFileError(path, "the file is empty, not a USD file")
+    if not any(head.startswith(m) for m in USD_MAGIC):
+        raise UsdFileError(path, "not a USD file (a .usda file starts with '#usda 1.0', a .usdc file with "
+                                 "'PXR-USDC')")
+    return path
+
+
+def _usd_failure(path, messages: list[str]) -> UsdFileError:
+    """One line from USD's error messages: the parser's ``file:line:column: what`` without USD's C++ function
+    and source-file names."""
+    for line in "\n".join(messages).splitlines():
+        found = re.search(r"\.usd[ac]?:(\d+):(\d+): (.*)$", line)
+        if found:
+            what = found.group(3).rstrip().rstrip("'")
+            return UsdFileError(path, f"not a valid USD file: line {found.group(1)}, column {found.group(2)}: {what}")
+    return UsdFileError(path, "not a valid USD file: USD cannot read it")
+
+
 # ---------------------------------------------------------------------------------------------- descriptions
 @dataclass
 class FluidSpec:
@@ -414,19 +463,26 @@ def fill_positions(spec: FluidSpec, spacing: float | None = None) -> np.ndarray:
     if len(pos) == 0:
         return pos
     if not _is_translation_scale(m) or spec.geometry != "Cube":
-        inv = np.linalg.inv(m)
-        p = pos @ inv[:3, :3] + inv[3, :3]
-        if spec.geometry == "Cube":
-            keep = np.all(np.abs(p) <= 0.5 * spec.size * (1.0 + 1e-9), axis=1)
-        elif spec.geometry == "Sphere":
-            keep = np.linalg.norm(p, axis=1) <= spec.radius
-        else:
-            keep = winding_numbers(spec.mesh_points, spec.mesh_triangles, p) > 0.5
-        pos = pos[keep]
+        pos = pos[contains(spec, pos)]
     if spec.jitter > 0.0 and len(pos):
         rng = np.random.default_rng(spec.seed)
         pos = pos + rng.uniform(-spec.jitter, spec.jitter, pos.shape) * s
     return pos
+
+
+def contains(spec: FluidSpec, points: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
+    """Which world ``points`` lie inside the volume of a fluid spec (``Cube``, ``Sphere``, ``Mesh``; a
+    ``Points`` spec contains nothing)."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if spec.geometry == "Points" or len(points) == 0:
+        return np.zeros(len(points), dtype=bool)
+    inv = np.linalg.inv(spec.local_to_world)
+    p = points @ inv[:3, :3] + inv[3, :3]
+    if spec.geometry == "Cube":
+        return np.all(np.abs(p) <= 0.5 * spec.size * (1.0 + tolerance), axis=1)
+    if spec.geometry == "Sphere":
+        return np.linalg.norm(p, axis=1) <= spec.radius
+    return winding_numbers(spec.mesh_points, spec.mesh_triangles, p) > 0.5
 
 
 def _is_translation_scale(m: np.ndarray) -> bool:
@@ -448,27 +504,35 @@ def open_stage(path: str | Path):
     import newton_usd_schemas  # noqa: F401, PLC0415 - registers Newton's API schemas (NewtonSceneAPI, ...)
     from pxr import Ar, Usd  # noqa: PLC0415
 
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no such USD file: {path}")
+    from pxr import Tf  # noqa: PLC0415
+
+    path = check_usd_file(path)
     context = Ar.DefaultResolverContext([newton_search_path()])
-    with Ar.ResolverContextBinder(context):
-        stage = Usd.Stage.Open(str(path), pathResolverContext=context)
+    mark = Tf.Error.Mark()  # USD's errors are collected here instead of printed with their C++ function names
+    try:
+        with Ar.ResolverContextBinder(context):
+            stage = Usd.Stage.Open(str(path), pathResolverContext=context)
+    except Tf.ErrorException as e:
+        messages = [str(e)] + [err.commentary for err in mark.GetErrors()]
+        mark.Clear()
+        raise _usd_failure(path, messages) from None
     if stage is None:
-        raise ValueError(f"cannot open USD file {path}")
+        messages = [err.commentary for err in mark.GetErrors()]
+        mark.Clear()
+        raise _usd_failure(path, messages)
     return stage
 
 
 def resolve_scene_path(name: str | Path) -> Path:
     """``name`` if it is a file, else the shipped asset of that file name (``cube.usda``, ``assets/cube.usda``)."""
     p = Path(name)
-    if p.is_file():
+    if p.exists():  # a directory or an unreadable file is refused by open_stage, naming it
         return p
     shipped = ASSET_DIR / p.name
     if shipped.is_file():
         return shipped
-    raise FileNotFoundError(f"no such USD file: {name} (shipped scenes: "
-                            f"{', '.join(sorted(q.name for q in ASSET_DIR.glob('*.usda')))})")
+    raise UsdFileNotFoundError(name, "no such file (shipped scenes: "
+                               f"{', '.join(sorted(q.name for q in ASSET_DIR.glob('*.usda')))})")
 
 
 def read_stage(source, time=None) -> SceneDescription:
@@ -481,9 +545,11 @@ def read_stage(source, time=None) -> SceneDescription:
 
     stage = source if isinstance(source, Usd.Stage) else open_stage(source)
     tc = Usd.TimeCode.Default() if time is None else Usd.TimeCode(float(time))
-    mpu = UsdGeom.GetStageMetersPerUnit(stage)
+    # not authored: 1 and Z as docs/usd.md says (USD's own fallbacks, 0.01 and Y, are not what our files mean)
+    mpu = UsdGeom.GetStageMetersPerUnit(stage) if UsdGeom.StageHasAuthoredMetersPerUnit(stage) else 1.0
     if not math.isclose(mpu, 1.0):
         raise UsdSchemaError("/", "metersPerUnit", f"must be 1 (lengths in metres); got {mpu}")
+    up_axis = str(UsdGeom.GetStageUpAxis(stage)) if stage.HasAuthoredMetadata("upAxis") else "Z"
     root = stage.GetRootLayer()
     fps = stage.GetFramesPerSecond() if root.HasFramesPerSecond() else (
         stage.GetTimeCodesPerSecond() if root.HasTimeCodesPerSecond() else 60.0)
@@ -491,7 +557,7 @@ def read_stage(source, time=None) -> SceneDescription:
         raise UsdSchemaError("/", "framesPerSecond", f"must be positive; got {fps}")
     tsps = None
     desc = SceneDescription(path=str(root.realPath or root.identifier), stage=stage,
-                            up_axis=str(UsdGeom.GetStageUpAxis(stage)), frame_rate=float(fps),
+                            up_axis=up_axis, frame_rate=float(fps),
                             time_steps_per_second=None)
     for prim in stage.Traverse():
         if prim.IsA(UsdPhysics.Scene) and tsps is None:
@@ -504,6 +570,8 @@ def read_stage(source, time=None) -> SceneDescription:
                     tsps = float(value)
                     break
             continue
+        if prim.HasAPI(UsdPhysics.MassAPI):
+            _check_mass(prim)
         sph = prim.GetAuthoredPropertiesInNamespace("newton:sph")
         cloth = prim.GetAuthoredPropertiesInNamespace("newton:cloth")
         if sph and cloth:
@@ -539,6 +607,19 @@ def read_stage(source, time=None) -> SceneDescription:
 
 
 COLLIDER_ATTRIBUTES = (SPH_NS + "container", SPH_NS + "particle_collision")
+
+
+def _check_mass(prim) -> None:
+    """``physics:mass`` and ``physics:density`` of a ``PhysicsMassAPI`` prim: finite and not negative (0 is
+    UsdPhysics' "not set": Newton then computes the mass from the shapes)."""
+    for name, unit in (("physics:mass", "kg"), ("physics:density", "kg/m^3")):
+        attr = prim.GetAttribute(name)
+        if not attr or not attr.HasAuthoredValue():
+            continue
+        value = attr.Get()
+        if value is None or not math.isfinite(float(value)) or float(value) < 0.0:
+            raise UsdSchemaError(str(prim.GetPath()), name, f"must be a positive number [{unit}] (0: computed from "
+                                 f"the collision shapes); got {value!r}")
 
 
 def _check_collider(prim, names: set[str]) -> bool:
@@ -893,15 +974,22 @@ def load_usd(
     up = {"X": newton.Axis.X, "Y": newton.Axis.Y, "Z": newton.Axis.Z}[desc.up_axis]
     world = newton.ModelBuilder(up_axis=up)
     SolverSPH.register_custom_attributes(world)
-    result = world.add_usd(desc.stage, ignore_paths=list(desc.ignore_paths), apply_up_axis_from_stage=True)
+    result = world.add_usd(desc.stage, ignore_paths=list(desc.ignore_paths),
+                           apply_up_axis_from_stage=desc.stage.HasAuthoredMetadata("upAxis"))
     containers = _containers(world, result)
     _ignore_for_particles(world, result, desc.fluid_ignored)
     fluid_ranges = {}
+    filled = {}
     for f in desc.fluids:
         s = spacing if f.geometry != "Points" else f.spacing
         pos = fill_positions(f, s)
         if len(pos) == 0:
             raise UsdSchemaError(f.path, SPH_NS + "spacing", f"spacing {s:g} m leaves no particle inside the volume")
+        filled[f.path] = pos
+    check_fluid_placement(desc.fluids, filled, world, result)
+    for f in desc.fluids:
+        s = spacing if f.geometry != "Points" else f.spacing
+        pos = filled[f.path]
         if f.geometry == "Points":
             vel = f.point_velocities if f.point_velocities is not None else np.zeros(3)
             radii = 0.5 * f.point_widths if f.point_widths is not None else None
@@ -972,6 +1060,61 @@ def load_usd(
         info["dt"] = float(fixed_dt)
     return Scene(name or Path(desc.path).stem, model, fluid, stepper, spacing or 0.0, containers, info,
                  cloth=cloth, rigid=rigid)
+
+
+def check_fluid_placement(fluids: list[FluidSpec], positions: dict, builder, result) -> None:
+    """Refuse, before any step, fluid that starts where it cannot: inside another fluid volume (the overlap
+    would start at twice the rest density) or outside every container of the stage (it would fall away or be
+    pushed in at once). ``positions``: fluid path -> world positions; ``builder``/``result``: after ``add_usd``."""
+    for k, a in enumerate(fluids):
+        for b in fluids[k + 1:]:
+            for inner, outer in ((b, a), (a, b)):
+                inside = int(np.count_nonzero(contains(outer, positions[inner.path], tolerance=-1e-9)))
+                if inside:
+                    raise UsdSchemaError(inner.path, None, f"overlaps the fluid {outer.path}: {inside} of its "
+                                         f"{len(positions[inner.path])} particles lie inside it (fluid volumes must "
+                                         "not overlap: the shared part would start at twice the rest density)")
+    shapes = _container_shapes(builder)
+    if not shapes:
+        return
+    names = {s: str(p) for p, s in result.get("path_shape_map", {}).items()}
+    for f in fluids:
+        pos = positions[f.path]
+        inside = np.zeros(len(pos), dtype=bool)
+        for _, test in shapes:
+            inside |= test(pos)
+        if not inside.all():
+            lo, hi = pos.min(axis=0), pos.max(axis=0)
+            where = ", ".join(names.get(s, f"shape {s}") for s, _ in shapes)
+            raise UsdSchemaError(f.path, None, f"{len(pos) - int(inside.sum())} of its {len(pos)} particles lie "
+                                 f"outside every container ({where}); the fluid spans {np.round(lo, 4).tolist()} .. "
+                                 f"{np.round(hi, 4).tolist()} m: move it inside (or drop newton:sph:container)")
+
+
+def _container_shapes(builder) -> list:
+    """(shape, inside test) of the static box and sphere containers of ``builder``; empty when a container is
+    of another kind or on a body (the placement check then does not apply)."""
+    import newton  # noqa: PLC0415
+
+    values = builder.custom_attributes["sph:container"].values
+    out = []
+    for s in range(builder.shape_count):
+        if int(values.get(s, 0)) != 1:
+            continue
+        geo = int(builder.shape_type[s])
+        if int(builder.shape_body[s]) >= 0 or geo not in (int(newton.GeoType.BOX), int(newton.GeoType.SPHERE)):
+            return []
+        tf = np.asarray(builder.shape_transform[s], dtype=np.float64)
+        center, (x, y, z, w) = tf[:3], tf[3:]
+        rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+        size = np.asarray(builder.shape_scale[s], dtype=np.float64)
+        if geo == int(newton.GeoType.BOX):
+            out.append((s, lambda p, c=center, r=rot, h=size: np.all(np.abs((p - c) @ r) <= h * (1 + 1e-9), axis=1)))
+        else:
+            out.append((s, lambda p, c=center, r=size[0]: np.linalg.norm(p - c, axis=1) <= r * (1 + 1e-9)))
+    return out
 
 
 def _ignore_for_particles(builder, result, paths: list[str]) -> None:
