@@ -28,7 +28,7 @@ ASSET_DIR = Path(__file__).resolve().parent.parent / "assets"
 
 SPH_NS = "newton:sph:"
 CLOTH_NS = "newton:cloth:"
-ROLES = ("fluid", "emitter")
+ROLES = ("fluid", "emitter", "surface")  # "surface": the recorder's water surface, an output a load leaves out
 EMITTER_SHAPES = ("circle", "rectangle")
 FLUID_GEOMETRY = ("Cube", "Sphere", "Mesh", "Points")
 BOUND_ROUNDING = 12  # lattice corners are rounded to 1e-12 m: transforms must not shift a lattice by 1e-17 m
@@ -586,6 +586,8 @@ def read_stage(source, time=None) -> SceneDescription:
             role = r.choice("role", ROLES)
             if role == "fluid":
                 desc.fluids.append(_parse_fluid(prim, r, desc))
+            elif role == "surface":
+                pass  # written by UsdRecorder(surface=True): a picture of the fluid, not part of the scene
             else:
                 desc.emitters.append(_parse_emitter(prim, r, desc))
             r.check_unknown()
@@ -950,6 +952,7 @@ def load_usd(
     volumes = [f for f in desc.fluids if f.geometry != "Points"]
     built_emitters = desc.emitters if emitters == "build" else []
     spacing = desc.spacing
+    resolution = None
     if particles is not None:
         if isinstance(particles, bool) or not isinstance(particles, int) or particles < 1:
             raise ValueError(f"particles must be a positive integer; got {particles!r}")
@@ -958,6 +961,8 @@ def load_usd(
                              "and no emitter with a finite end_time")
         spacing = _spacing_for_particles(sum(f.volume for f in volumes), built_emitters, particles,
                                          spacing_for_count)
+        if volumes and not built_emitters and all(f.geometry in ("Cube", "Sphere") for f in volumes):
+            spacing, resolution = closest_lattice(desc.fluids, particles, spacing)
 
     # --- two-way rigid coupling is WCSPH/DFSPH-only (coupling/fluid_rigid.py): refuse other methods up front
     coupled_method = config is not None and config.method in ("wcsph", "dfsph")
@@ -1058,6 +1063,8 @@ def load_usd(
     }
     if fixed_dt is not None:
         info["dt"] = float(fixed_dt)
+    if particles is not None and resolution:
+        info["resolution"] = resolution
     return Scene(name or Path(desc.path).stem, model, fluid, stepper, spacing or 0.0, containers, info,
                  cloth=cloth, rigid=rigid)
 
@@ -1156,6 +1163,45 @@ def _spacing_for_particles(volume: float, emitters: list, particles: int, spacin
         mid = math.sqrt(lo * hi)
         lo, hi = (mid, hi) if count(mid) > particles else (lo, mid)
     return hi
+
+
+def closest_lattice(fluids: list[FluidSpec], particles: int, guess: float) -> tuple[float, str]:
+    """The lattice spacing, near ``guess``, whose fill of the fluid volumes gives the particle count closest to
+    ``particles`` (a lattice holds whole layers: a 0.5 m cube holds n^3 particles, 15^3 = 3,375 or
+    16^3 = 4,096, never 4,000), and a line that says so. Candidates: the spacings that fit a whole number of
+    layers across an axis of a volume's bounding box."""
+    def count(s):
+        return sum(len(fill_positions(f, s)) if f.geometry != "Points" else len(f.mesh_points) for f in fluids)
+
+    candidates = {guess}
+    volumes = [f for f in fluids if f.geometry != "Points"]
+    for f in volumes:
+        lo, hi = _bounds(f)
+        for extent in hi - lo:
+            k0 = extent / guess
+            for k in range(max(1, math.floor(k0) - 2), math.ceil(k0) + 3):
+                candidates.add(float(extent / k))
+    counted = sorted((count(s), s) for s in candidates if s > 0.0)
+    best_count, best = min(counted, key=lambda c: (abs(c[0] - particles), c[1] != guess, -c[1]))
+    below = max((c for c in counted if c[0] < best_count), default=None)
+    above = min((c for c in counted if c[0] > best_count), default=None)
+    shape = ""
+    if len(volumes) == 1 and volumes[0].geometry == "Cube" and _is_translation_scale(volumes[0].local_to_world):
+        lo, hi = _bounds(volumes[0])
+        dims = np.floor((hi - lo) / best + 1e-6).astype(int)
+        shape = f"a {' x '.join(str(d) for d in dims)} lattice, "
+    near = ", ".join(f"{c:,d} at {s:.4g} m" for c, s in (below, above) if c is not None)
+    return best, (f"{shape}whole layers at spacing {best:.4g} m, the count closest to {particles:,d} that the "
+                  f"volume{'s' if len(volumes) > 1 else ''} hold{'' if len(volumes) > 1 else 's'}"
+                  + (f" (next: {near})" if near else ""))
+
+
+def _bounds(spec: FluidSpec) -> tuple[np.ndarray, np.ndarray]:
+    """World bounding box of a Cube or Sphere fluid volume (what :func:`fill_positions` fills)."""
+    r = 0.5 * spec.size if spec.geometry == "Cube" else spec.radius
+    local = np.array([[x, y, z] for x in (-r, r) for y in (-r, r) for z in (-r, r)])
+    corners = _transform_points(local, spec.local_to_world)
+    return np.round(corners.min(axis=0), BOUND_ROUNDING), np.round(corners.max(axis=0), BOUND_ROUNDING)
 
 
 def _add_cloth(builder, c: ClothSpec) -> range:

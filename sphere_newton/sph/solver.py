@@ -1042,6 +1042,30 @@ class SolverSPH(SolverBase, CouplingInterface):
             a[: len(keep)] *= keep
             arr.assign(a)
 
+    def compute_density(self, state: newton.State) -> None:
+        """Write the densities and pressures of ``state``'s particles into ``state.sph`` as the next step's first
+        substep computes them (fluid and walls), without stepping: a recorder's frame 0 shows the initial state's
+        densities instead of zeros. Host side, not inside a captured step."""
+        model = self.model
+        n = model.particle_count
+        body_q = state.body_q if state.body_q is not None else self._no_bodies
+        self._body_qd = state.body_qd if state.body_qd is not None else self._no_body_qd
+        view = self._state_view(state)
+        if self.reorder is not None:
+            self.neighbors.build(self.params, view.x, view.flags, view.rest_density, view.world)
+            view = self.reorder.gather(self.neighbors.order, view, n)
+        world = self.neighbors.build(self.params, view.x, view.flags, view.rest_density, view.world)
+        wp.launch(
+            compute_density, dim=n,
+            inputs=[self.params, self.colliders, body_q, self.neighbors.grid_id, self.neighbors.cells,
+                    self.neighbors.order, view.x, view.mass, view.flags, world, view.rest_density, self.status,
+                    self.stats, view.density, view.pressure, self.wall_grad, model.gravity, self.wall_support,
+                    self.dfsph_factor, self.neighbor_list, self.neighbor_count, self._body_qd, self.wall_flux],
+            device=model.device,
+        )
+        if self.reorder is not None:
+            self.reorder.scatter(self._state_view(state), n)
+
     def _container_domain(self, model: newton.Model, margin: float):
         """Union of the container shapes' bounding boxes, grown by ``margin`` (None if there are none)."""
         sph = model.sph

@@ -52,3 +52,17 @@ def field_range(scene, mode: str) -> tuple[float, float]:
 def field_colors(values: np.ndarray, vmin: float, vmax: float, name: str = "viridis") -> np.ndarray:
     """``(N, 3)`` float32 RGB in [0, 1] for the viewers (the :func:`~sphere_newton.viz.colors.colormap` ramp)."""
     return colormap(values, vmin, vmax, name).astype(np.float32) / 255.0
+
+
+def initial_densities(scene) -> None:
+    """Give a scene that has not been stepped its initial densities and pressures (the fluid solver's
+    :meth:`~sphere_newton.sph.SolverSPH.compute_density`), so that a recording's frame 0 shows them instead of
+    zeros; does nothing once a step has written them."""
+    fluid = getattr(scene, "fluid", None)
+    sph = getattr(scene.state, "sph", None)
+    if fluid is None or sph is None or getattr(sph, "density", None) is None or not hasattr(fluid, "compute_density"):
+        return
+    mask = fluid_particle_mask(scene.model)
+    if mask.any() and not np.any(sph.density.numpy()[mask]):
+        fluid.compute_density(scene.state)
+

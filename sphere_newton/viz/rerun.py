@@ -13,6 +13,7 @@ import newton
 from .colors import reference_speed, speed_colors
 
 CONTAINER_COLOR = (160, 170, 185, 255)
+SURFACE_COLOR = (0.25, 0.5, 0.9)  # the GL viewer's water
 
 # Rerun scalar entity -> key of SolverSPH.diagnostics()
 METRICS = {
@@ -67,6 +68,8 @@ class RerunRecorder:
     - ``containers/{k}``: the scene's containers, static (``Boxes3D`` / ``Ellipsoids3D``, wireframe).
     - ``fluid``: the active fluid particles each frame (``Points3D``, radius = spacing / 2, coloured by speed
       with :func:`~sphere_newton.viz.colors.speed_colors` over ``[0, speed_range]``).
+    - ``fluid_surface`` (``surface=True``): the water surface each frame (``Mesh3D``,
+      :class:`~sphere_newton.viz.surface.FluidSurface`).
     - ``metrics/*``: per-frame scalars from ``scene.fluid.diagnostics()`` and ``metrics/step_time`` (wall s).
 
     Only ``scene.state``, ``scene.model`` and ``scene.fluid.diagnostics()`` are read.
@@ -79,6 +82,7 @@ class RerunRecorder:
             :func:`~sphere_newton.viz.colors.reference_speed` (free fall over the container height).
         colormap: ``"viridis"`` or ``"turbo"``.
         application_id: Rerun application id.
+        surface: Also log the water surface each frame.
     """
 
     def __init__(
@@ -90,6 +94,7 @@ class RerunRecorder:
         speed_range: float | None = None,
         colormap: str = "viridis",
         application_id: str = "sphere-newton",
+        surface: bool = False,
     ):
         import rerun as rr
 
@@ -106,6 +111,11 @@ class RerunRecorder:
         self._offsets = world_offsets(scene)
         self._log_static(scene)
         self._log_shapes(scene)
+        self._surface = None
+        if surface:
+            from .surface import FluidSurface  # noqa: PLC0415
+
+            self._surface = FluidSurface(scene)
 
     def _log_shapes(self, scene) -> None:
         """Static mesh colliders (e.g. the bunny) as meshes, in world space (single-world scenes)."""
@@ -203,6 +213,15 @@ class RerunRecorder:
                 rec.log(f"{self._prefix(int(w))}fluid", rr.Points3D(q[sel], colors=colors[sel], radii=self.radius))
         else:
             rec.log("fluid", rr.Points3D(q, colors=colors, radii=self.radius))
+
+        if self._surface is not None:
+            for w, (verts, tris) in enumerate(self._surface.extract(scene)):
+                entity = f"{self._prefix(w)}fluid_surface"
+                if len(tris):
+                    rec.log(entity, rr.Mesh3D(vertex_positions=verts, triangle_indices=tris,
+                                              albedo_factor=[*SURFACE_COLOR, 0.6]))
+                else:
+                    rec.log(entity, rr.Clear(recursive=False))
 
         x_all = scene.state.particle_q.numpy()
         if model.tri_count:  # cloth

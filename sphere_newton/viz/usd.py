@@ -6,6 +6,10 @@ What is written (the layout is in docs/usd.md, "Results"):
 - fluid: one ``UsdGeom.Points`` per world with ``points``, ``velocities``, ``widths`` (2 x radius), ``ids``
   (particle indices), ``primvars:density`` and ``primvars:pressure`` (vertex primvars) and
   ``primvars:displayColor`` (speed colour ramp), only the active particles of each frame;
+- water surface (``surface=True``): one ``UsdGeom.Mesh`` per world, ``FluidSurface`` beside ``Fluid``, with
+  ``points``, ``faceVertexCounts``, ``faceVertexIndices`` and ``extent`` sampled every frame (the topology
+  changes with the water; :mod:`sphere_newton.viz.surface`) and ``newton:sph:role = "surface"`` (an output:
+  a reload leaves it out);
 - cloth: one ``UsdGeom.Mesh`` per cloth prim of the source stage (or per world) with animated ``points``;
 - rigid bodies: one ``UsdGeom.Xform`` per body with animated ``xformOp:translate`` / ``xformOp:orient`` and its
   shapes beneath;
@@ -29,7 +33,9 @@ import numpy as np
 import newton
 
 from .colors import reference_speed, speed_colors
+from .fields import initial_densities
 
+SURFACE_COLOR = (0.25, 0.5, 0.9)  # the GL viewer's water
 SUPPORT_RATIO_DIGITS = 6  # the support ratio is written rounded: support radii are float32 in the model
 
 
@@ -56,6 +62,7 @@ class UsdRecorder:
             :func:`~sphere_newton.viz.colors.reference_speed`.
         colormap: ``"viridis"`` or ``"turbo"``.
         container_opacity: Display opacity of the container shapes (``None`` keeps them opaque).
+        surface: Also write the water surface each frame (:class:`~sphere_newton.viz.surface.FluidSurface`).
     """
 
     def __init__(
@@ -67,6 +74,7 @@ class UsdRecorder:
         speed_range: float | None = None,
         colormap: str = "viridis",
         container_opacity: float | None = 0.15,
+        surface: bool = False,
     ):
         from pxr import Usd, UsdGeom, UsdPhysics  # noqa: PLC0415
 
@@ -103,6 +111,13 @@ class UsdRecorder:
         self._bodies = self._define_bodies(scene)
         self._fluids = self._define_fluids(scene)
         self._cloths = self._define_cloths(scene)
+        self._surface = None
+        self._surfaces = []
+        if surface and self._fluids:
+            from .surface import FluidSurface  # noqa: PLC0415
+
+            self._surface = FluidSurface(scene)
+            self._surfaces = self._define_surfaces()
         self._wrote_default = False
         self._fluid_ids: dict[int, np.ndarray] = {}
         self._closed = False
@@ -294,6 +309,20 @@ class UsdRecorder:
             out.append((ids, pts, density, pressure, color))
         return out
 
+    def _define_surfaces(self) -> list:
+        from pxr import Sdf, UsdGeom, Vt  # noqa: PLC0415
+
+        out = []
+        for w in range(self.worlds):
+            mesh = UsdGeom.Mesh.Define(self.stage, f"{self._prefix(w)}/FluidSurface")
+            mesh.CreateSubdivisionSchemeAttr("none")
+            mesh.CreateDisplayColorAttr(Vt.Vec3fArray([SURFACE_COLOR]))
+            mesh.CreateDisplayOpacityAttr(Vt.FloatArray([0.6]))
+            mesh.GetPrim().CreateAttribute("newton:sph:role", Sdf.ValueTypeNames.Token,
+                                           variability=Sdf.VariabilityUniform).Set("surface")
+            out.append(mesh)
+        return out
+
     def _define_cloths(self, scene) -> list:
         from pxr import Sdf, UsdGeom, Vt  # noqa: PLC0415
 
@@ -366,6 +395,8 @@ class UsdRecorder:
         if self._closed:
             raise RuntimeError("UsdRecorder is closed")
         state = scene.state
+        if not self._wrote_default:
+            initial_densities(scene)
         # the first frame is also written as the default value: the file then loads as that frame's scene
         for t in ([Usd.TimeCode(int(frame)), Usd.TimeCode.Default()] if not self._wrote_default
                   else [Usd.TimeCode(int(frame))]):
@@ -409,6 +440,14 @@ class UsdRecorder:
                 extent = UsdGeom.PointBased.ComputeExtent(pts.GetPointsAttr().Get(t)) if len(p) else None
                 if extent is not None:
                     pts.GetExtentAttr().Set(extent, t)
+        if self._surface is not None:
+            for mesh, (verts, tris) in zip(self._surfaces, self._surface.extract(scene), strict=True):
+                pts = Vt.Vec3fArray.FromNumpy(verts)
+                mesh.GetPointsAttr().Set(pts, t)
+                mesh.GetFaceVertexCountsAttr().Set(Vt.IntArray.FromNumpy(np.full(len(tris), 3, np.int32)), t)
+                mesh.GetFaceVertexIndicesAttr().Set(Vt.IntArray.FromNumpy(tris.reshape(-1)), t)
+                mesh.GetExtentAttr().Set(UsdGeom.PointBased.ComputeExtent(pts) if len(verts) else
+                                         Vt.Vec3fArray([Gf.Vec3f(0.0), Gf.Vec3f(0.0)]), t)
         for ids, mesh in self._cloths:
             pts = Vt.Vec3fArray.FromNumpy(q[ids].astype(np.float32))
             mesh.GetPointsAttr().Set(pts, t)
