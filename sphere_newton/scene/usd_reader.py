@@ -550,6 +550,11 @@ def read_stage(source, time=None) -> SceneDescription:
     if not math.isclose(mpu, 1.0):
         raise UsdSchemaError("/", "metersPerUnit", f"must be 1 (lengths in metres); got {mpu}")
     up_axis = str(UsdGeom.GetStageUpAxis(stage)) if stage.HasAuthoredMetadata("upAxis") else "Z"
+    if not stage.HasAuthoredMetadata("upAxis"):
+        # say so in the session layer (memory only, the file is not touched): Newton's add_usd then reads Z too
+        # instead of USD's fallback Y, and turns nothing
+        with Usd.EditContext(stage, stage.GetSessionLayer()):
+            UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
     root = stage.GetRootLayer()
     fps = stage.GetFramesPerSecond() if root.HasFramesPerSecond() else (
         stage.GetTimeCodesPerSecond() if root.HasTimeCodesPerSecond() else 60.0)
@@ -979,8 +984,7 @@ def load_usd(
     up = {"X": newton.Axis.X, "Y": newton.Axis.Y, "Z": newton.Axis.Z}[desc.up_axis]
     world = newton.ModelBuilder(up_axis=up)
     SolverSPH.register_custom_attributes(world)
-    result = world.add_usd(desc.stage, ignore_paths=list(desc.ignore_paths),
-                           apply_up_axis_from_stage=desc.stage.HasAuthoredMetadata("upAxis"))
+    result = world.add_usd(desc.stage, ignore_paths=list(desc.ignore_paths), apply_up_axis_from_stage=True)
     containers = _containers(world, result)
     _ignore_for_particles(world, result, desc.fluid_ignored)
     fluid_ranges = {}
@@ -1022,8 +1026,16 @@ def load_usd(
     from .emitter import Emitter  # noqa: PLC0415
     from .usd_emitters import replicate_emitter  # noqa: PLC0415
 
-    stepper_emitters = [replicate_emitter(h, k * world.particle_count) for k in range(worlds)
-                        for h in emitter_handles if isinstance(h, Emitter)]
+    # world 0 steps the builder's own handle (one object: a rate set on scene.info["emitters"] takes effect);
+    # each emitter is labelled with its prim path (the viewer's rate controls)
+    stepper_emitters = []
+    for k in range(worlds):
+        for h, e in zip(emitter_handles, built_emitters, strict=True):
+            if not isinstance(h, Emitter):
+                continue
+            copy = h if k == 0 else replicate_emitter(h, k * world.particle_count)
+            copy.name = e.path if worlds == 1 else f"{e.path} (world {k})"
+            stepper_emitters.append(copy)
 
     # --- solvers
     frame_dt = 1.0 / desc.frame_rate
@@ -1190,7 +1202,7 @@ def closest_lattice(fluids: list[FluidSpec], particles: int, guess: float) -> tu
         lo, hi = _bounds(volumes[0])
         dims = np.floor((hi - lo) / best + 1e-6).astype(int)
         shape = f"a {' x '.join(str(d) for d in dims)} lattice, "
-    near = ", ".join(f"{c:,d} at {s:.4g} m" for c, s in (below, above) if c is not None)
+    near = ", ".join(f"{c[0]:,d} at {c[1]:.4g} m" for c in (below, above) if c is not None)
     return best, (f"{shape}whole layers at spacing {best:.4g} m, the count closest to {particles:,d} that the "
                   f"volume{'s' if len(volumes) > 1 else ''} hold{'' if len(volumes) > 1 else 's'}"
                   + (f" (next: {near})" if near else ""))

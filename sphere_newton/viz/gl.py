@@ -242,11 +242,11 @@ class GLViewer:
 
     def _panel_run(self, imgui, c: ViewerController, labels: list[str]) -> None:
         st = c.stats
-        imgui.text(f"{c.scene_name}: frame {st.frame}, t = {c.sim_time:.3f} s")
+        imgui.text_wrapped(f"{c.scene_name}: frame {st.frame}, t = {c.sim_time:.3f} s")
         line = f"step {1000.0 * st.step_time:.1f} ms"
         if c.scene.fluid is not None:
             line += f", {st.substeps} substeps, max speed {st.max_speed:.3g} m/s, {st.particles_lost} lost"
-        imgui.text(line)
+        imgui.text_wrapped(line)  # wrapped at the panel's edge, never cut
         run_label = "Run" if c.paused else "Pause"
         if imgui.button(run_label):
             c.toggle_pause()
@@ -295,25 +295,26 @@ class GLViewer:
             imgui.separator_text(title)
             for ctl in group_controls:
                 value = c.get(ctl.key)
+                label = fit_label(imgui, ctl.label, ctl.key)
                 if ctl.kind == "choice":
                     i = ctl.choices.index(value)
-                    changed, i = imgui.combo(ctl.label, i, list(ctl.choices))
+                    changed, i = imgui.combo(label, i, list(ctl.choices))
                     if changed:
                         c.set(ctl.key, ctl.choices[i])
                 elif ctl.kind == "bool":
-                    changed, b = imgui.checkbox(ctl.label, bool(value))
+                    changed, b = imgui.checkbox(label, bool(value))
                     if changed:
                         c.set(ctl.key, b)
                 elif ctl.kind == "int":
                     typed = self._edit.get(ctl.key, int(value))
-                    changed, typed = imgui.input_int(ctl.label, int(typed), 1, 10, enter)
+                    changed, typed = imgui.input_int(label, int(typed), 1, 10, enter)
                     self._edit[ctl.key] = typed
                     if changed:
                         c.set(ctl.key, typed)
                         self._edit.pop(ctl.key, None)
                 else:
                     typed = self._edit.get(ctl.key, float(value))
-                    changed, typed = imgui.input_double(ctl.label, float(typed), 0.0, 0.0, "%.5g", enter)
+                    changed, typed = imgui.input_double(label, float(typed), 0.0, 0.0, "%.5g", enter)
                     self._edit[ctl.key] = typed
                     if changed:  # Enter: apply (or be refused, and show the value in force again)
                         c.set(ctl.key, typed)
@@ -334,7 +335,7 @@ class GLViewer:
                     c.set_color_mode(mode)
                 self._mark(imgui, labels, mode)
             lo, hi = c.color_range or field_range(s, c.color_mode)
-            imgui.text(f"{c.colormap}: {lo:.4g} .. {hi:.4g} {UNITS[c.color_mode]}")
+            imgui.text_wrapped(f"{c.colormap}: {lo:.4g} .. {hi:.4g} {UNITS[c.color_mode]}")
             enter = imgui.InputTextFlags_.enter_returns_true.value
             # what is being typed, as long as the field and the range in force are the ones it was typed over
             typed = self._range_edit
@@ -386,6 +387,16 @@ class GLViewer:
 
     def close(self) -> None:
         self.viewer.close()
+
+
+def fit_label(imgui, label: str, key: str) -> str:
+    """The label to give an input widget: ``label`` itself when it fits beside the widget, else ``label`` is
+    drawn on a line of its own above it (wrapped at the panel's edge) and the widget gets a hidden label."""
+    room = imgui.get_content_region_avail().x - imgui.calc_item_width() - imgui.get_style().item_inner_spacing.x
+    if imgui.calc_text_size(label).x <= room:
+        return label
+    imgui.text_wrapped(label)
+    return f"##{key}"
 
 
 def _scene_bounds(scene) -> tuple[np.ndarray, np.ndarray]:
