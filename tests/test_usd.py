@@ -447,7 +447,7 @@ def test_cli_runs_a_usd_file(tmp_path, capsys):
     out = tmp_path / "s_out.usda"
     assert main(["run", str(tmp_path / "s.usda"), "--particles", "200", "--frames", "2", "--device", "cpu",
                  "--viewer", "usd", "--out", str(out)]) == 0
-    assert "125 particles" in capsys.readouterr().out  # 5^3: 0.08 m / spacing_for_count(0.08^3, 200) = 5.85
+    assert "216 particles" in capsys.readouterr().out  # 6^3, the whole-layer lattice closest to 200 (5^3 = 125)
     assert main(["usdcheck", str(out)]) == 0
     st.GetPrimAtPath("/World/Water").GetAttribute("newton:sph:method").Set("sph2000")
     st.GetRootLayer().Save()
