@@ -6,6 +6,7 @@ Examples::
     sphere-newton scenes
     sphere-newton run cube --particles 20000 --frames 120 --viewer rerun --out cube.rrd
     sphere-newton run dambreak --method pcisph --viewer usd --out dambreak.usda
+    sphere-newton run cube --particles 4000 --frames 60 --viewer usd --surface --out cube.usda
     sphere-newton run sphere --device cuda:0 --capture --benchmark
     sphere-newton run dambreak --viewer gl
     sphere-newton run assets/bunny_cloak.usda --frames 60 --viewer usd --out out.usda
@@ -19,8 +20,10 @@ Options follow Newton's example harness (``--device``, ``--viewer``, ``--num-fra
 ``--benchmark``); the viewers are the file recorders ``null``, ``rerun`` -> ``.rrd``, ``usd`` -> ``.usda``, and
 ``gl``, the interactive window (docs/viewer.md).
 Exit codes: 0 on success (``validate`` also when the case fails; read ``passed``), 2 for a bad argument,
-an unknown scene or case, a USD file that breaks the schema, or a diverged simulation; ``usdcheck``: 1 when
-the file has problems.
+an unknown scene or case, a file that is not USD or breaks the schema, or a diverged simulation; ``usdcheck``:
+1 when the file has problems. Errors are one line on stderr, ``sphere-newton: FILE: what is wrong`` (no
+traceback). Warp and Newton are imported after the arguments are parsed: ``--help``, argument errors and
+``scenes`` answer at once.
 """
 
 from __future__ import annotations
@@ -304,8 +307,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
               f"error {c.expected_error:.3g}, {c.seconds_per_sim_second:.3g} s per simulated s on {c.card})")
     try:
         recorder = _make_recorder(args, scene)
-    except ImportError as e:
-        return _error(f"--surface: {e}")
+    except ImportError as e:  # a recorder's package (rerun-sdk, usd-core) is missing
+        return _error(f"cannot write {args.viewer} output: {e}")
     except OSError as e:
         return _error(f"cannot write {args.viewer} output: {e}")
     step_times: list[float] = []
