@@ -52,6 +52,55 @@ from .usd_schema import (
 ASSET_DIR = Path(__file__).resolve().parent.parent / "assets"
 """The USD scenes shipped with the package (``cube.usda``, ``sphere.usda``, ``bunny_cloak.usda``)."""
 
+class UsdFileError(ValueError):
+    """A file that cannot be read as a USD stage at all (missing, empty, not USD, unparsable); ``message`` says
+    what is wrong in one line, without USD's internals."""
+
+    def __init__(self, path, message: str):
+        self.path = str(path)
+        self.message = message
+        super().__init__(f"{self.path}: {message}")
+
+
+class UsdFileNotFoundError(UsdFileError, FileNotFoundError):
+    """The USD file does not exist."""
+
+
+USD_MAGIC = {b"#usda": "usda", b"PXR-USDC": "usdc", b"PK\x03\x04": "usdz"}
+
+
+def check_usd_file(path: str | Path) -> Path:
+    """Raise :class:`UsdFileError` unless ``path`` is a file that starts as a USD file does (``#usda``,
+    ``PXR-USDC`` or a ``.usdz`` zip); returns it as a ``Path``."""
+    path = Path(path)
+    if not path.exists():
+        raise UsdFileNotFoundError(path, "no such file")
+    if path.is_dir():
+        raise UsdFileError(path, "is a directory, not a USD file")
+    try:
+        with open(path, "rb") as f:
+            head = f.read(16)
+    except OSError as e:
+        raise UsdFileError(path, f"cannot be read ({e.strerror or e})") from None
+    if not head:
+        raise UsdFileError(path, "the file is empty, not a USD file")
+    if not any(head.startswith(m) for m in USD_MAGIC):
+        raise UsdFileError(path, "not a USD file (a .usda file starts with '#usda 1.0', a .usdc file with "
+                                 "'PXR-USDC')")
+    return path
+
+
+def _usd_failure(path, messages: list[str]) -> UsdFileError:
+    """One line from USD's error messages: the parser's ``file:line:column: what`` without USD's C++ function
+    and source-file names."""
+    for line in "\n".join(messages).splitlines():
+        found = re.search(r"\.usd[ac]?:(\d+):(\d+): (.*)$", line)
+        if found:
+            what = found.group(3).rstrip().rstrip("'")
+            return UsdFileError(path, f"not a valid USD file: line {found.group(1)}, column {found.group(2)}: {what}")
+    return UsdFileError(path, "not a valid USD file: USD cannot read it")
+
+
 EmitterBuilder = Callable[[Any, EmitterSpec, Any], Any]
 """``build(builder, spec, sph_config) -> handle``: pre-allocates the emitter's particles in ``builder`` (one
 world) and returns what the stepper needs to switch them on; the handles are in ``scene.info["emitters"]``.
@@ -277,19 +326,26 @@ def fill_positions(spec: FluidSpec, spacing: float | None = None) -> np.ndarray:
     if len(pos) == 0:
         return pos
     if not _is_translation_scale(m) or spec.geometry != "Cube":
-        inv = np.linalg.inv(m)
-        p = pos @ inv[:3, :3] + inv[3, :3]
-        if spec.geometry == "Cube":
-            keep = np.all(np.abs(p) <= 0.5 * spec.size * (1.0 + 1e-9), axis=1)
-        elif spec.geometry == "Sphere":
-            keep = np.linalg.norm(p, axis=1) <= spec.radius
-        else:
-            keep = winding_numbers(spec.mesh_points, spec.mesh_triangles, p) > 0.5
-        pos = pos[keep]
+        pos = pos[contains(spec, pos)]
     if spec.jitter > 0.0 and len(pos):
         rng = np.random.default_rng(spec.seed)
         pos = pos + rng.uniform(-spec.jitter, spec.jitter, pos.shape) * s
     return pos
+
+
+def contains(spec: FluidSpec, points: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
+    """Which world ``points`` lie inside the volume of a fluid spec (``Cube``, ``Sphere``, ``Mesh``; a
+    ``Points`` spec contains nothing)."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if spec.geometry == "Points" or len(points) == 0:
+        return np.zeros(len(points), dtype=bool)
+    inv = np.linalg.inv(spec.local_to_world)
+    p = points @ inv[:3, :3] + inv[3, :3]
+    if spec.geometry == "Cube":
+        return np.all(np.abs(p) <= 0.5 * spec.size * (1.0 + tolerance), axis=1)
+    if spec.geometry == "Sphere":
+        return np.linalg.norm(p, axis=1) <= spec.radius
+    return winding_numbers(spec.mesh_points, spec.mesh_triangles, p) > 0.5
 
 
 def _is_translation_scale(m: np.ndarray) -> bool:
@@ -309,27 +365,35 @@ def open_stage(path: str | Path):
     import newton_usd_schemas  # noqa: F401, PLC0415 - registers Newton's API schemas (NewtonSceneAPI, ...)
     from pxr import Ar, Usd  # noqa: PLC0415
 
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no such USD file: {path}")
+    from pxr import Tf  # noqa: PLC0415
+
+    path = check_usd_file(path)
     context = Ar.DefaultResolverContext([newton_search_path()])
-    with Ar.ResolverContextBinder(context):
-        stage = Usd.Stage.Open(str(path), pathResolverContext=context)
+    mark = Tf.Error.Mark()  # USD's errors are collected here instead of printed with their C++ function names
+    try:
+        with Ar.ResolverContextBinder(context):
+            stage = Usd.Stage.Open(str(path), pathResolverContext=context)
+    except Tf.ErrorException as e:
+        messages = [str(e)] + [err.commentary for err in mark.GetErrors()]
+        mark.Clear()
+        raise _usd_failure(path, messages) from None
     if stage is None:
-        raise ValueError(f"cannot open USD file {path}")
+        messages = [err.commentary for err in mark.GetErrors()]
+        mark.Clear()
+        raise _usd_failure(path, messages)
     return stage
 
 
 def resolve_scene_path(name: str | Path) -> Path:
     """``name`` if it is a file, else the shipped asset of that file name (``cube.usda``, ``assets/cube.usda``)."""
     p = Path(name)
-    if p.is_file():
+    if p.exists():  # a directory or an unreadable file is refused by open_stage, naming it
         return p
     shipped = ASSET_DIR / p.name
     if shipped.is_file():
         return shipped
-    raise FileNotFoundError(f"no such USD file: {name} (shipped scenes: "
-                            f"{', '.join(sorted(q.name for q in ASSET_DIR.glob('*.usda')))})")
+    raise UsdFileNotFoundError(name, "no such file (shipped scenes: "
+                               f"{', '.join(sorted(q.name for q in ASSET_DIR.glob('*.usda')))})")
 
 
 def read_stage(source, time=None) -> SceneDescription:
@@ -342,9 +406,16 @@ def read_stage(source, time=None) -> SceneDescription:
 
     stage = source if isinstance(source, Usd.Stage) else open_stage(source)
     tc = Usd.TimeCode.Default() if time is None else Usd.TimeCode(float(time))
-    mpu = UsdGeom.GetStageMetersPerUnit(stage)
+    # not authored: 1 and Z as docs/usd.md says (USD's own fallbacks, 0.01 and Y, are not what our files mean)
+    mpu = UsdGeom.GetStageMetersPerUnit(stage) if UsdGeom.StageHasAuthoredMetersPerUnit(stage) else 1.0
     if not math.isclose(mpu, 1.0):
         raise UsdSchemaError("/", "metersPerUnit", f"must be 1 (lengths in metres); got {mpu}")
+    up_axis = str(UsdGeom.GetStageUpAxis(stage)) if stage.HasAuthoredMetadata("upAxis") else "Z"
+    if not stage.HasAuthoredMetadata("upAxis"):
+        # say so in the session layer (memory only, the file is not touched): Newton's add_usd then reads Z too
+        # instead of USD's fallback Y, and turns nothing
+        with Usd.EditContext(stage, stage.GetSessionLayer()):
+            UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
     root = stage.GetRootLayer()
     fps = stage.GetFramesPerSecond() if root.HasFramesPerSecond() else (
         stage.GetTimeCodesPerSecond() if root.HasTimeCodesPerSecond() else 60.0)
@@ -352,7 +423,7 @@ def read_stage(source, time=None) -> SceneDescription:
         raise UsdSchemaError("/", "framesPerSecond", f"must be positive; got {fps}")
     tsps = None
     desc = SceneDescription(path=str(root.realPath or root.identifier), stage=stage,
-                            up_axis=str(UsdGeom.GetStageUpAxis(stage)), frame_rate=float(fps),
+                            up_axis=up_axis, frame_rate=float(fps),
                             time_steps_per_second=None)
     for prim in stage.Traverse():
         if prim.IsA(UsdPhysics.Scene) and tsps is None:
@@ -365,6 +436,8 @@ def read_stage(source, time=None) -> SceneDescription:
                     tsps = float(value)
                     break
             continue
+        if prim.HasAPI(UsdPhysics.MassAPI):
+            _check_mass(prim)
         sph = prim.GetAuthoredPropertiesInNamespace("newton:sph")
         cloth = prim.GetAuthoredPropertiesInNamespace("newton:cloth")
         if sph and cloth:
@@ -379,6 +452,8 @@ def read_stage(source, time=None) -> SceneDescription:
             role = r.choice("role", ROLES)
             if role == "fluid":
                 desc.fluids.append(_parse_fluid(prim, r, desc))
+            elif role == "surface":
+                pass  # written by UsdRecorder(surface=True): a picture of the fluid, not part of the scene
             else:
                 desc.emitters.append(_parse_emitter(prim, r, desc))
             r.check_unknown()
@@ -400,6 +475,19 @@ def read_stage(source, time=None) -> SceneDescription:
 
 
 COLLIDER_ATTRIBUTES = (SPH_NS + "container", SPH_NS + "particle_collision")
+
+
+def _check_mass(prim) -> None:
+    """``physics:mass`` and ``physics:density`` of a ``PhysicsMassAPI`` prim: finite and not negative (0 is
+    UsdPhysics' "not set": Newton then computes the mass from the shapes)."""
+    for name, unit in (("physics:mass", "kg"), ("physics:density", "kg/m^3")):
+        attr = prim.GetAttribute(name)
+        if not attr or not attr.HasAuthoredValue():
+            continue
+        value = attr.Get()
+        if value is None or not math.isfinite(float(value)) or float(value) < 0.0:
+            raise UsdSchemaError(str(prim.GetPath()), name, f"must be a positive number [{unit}] (0: computed from "
+                                 f"the collision shapes); got {value!r}")
 
 
 def _check_collider(prim, names: set[str]) -> bool:
@@ -719,6 +807,7 @@ def load_usd(
     volumes = [f for f in desc.fluids if f.geometry != "Points"]
     built_emitters = desc.emitters if emitters == "build" else []
     spacing = desc.spacing
+    resolution = None
     if particles is not None:
         if isinstance(particles, bool) or not isinstance(particles, int) or particles < 1:
             raise ValueError(f"particles must be a positive integer; got {particles!r}")
@@ -727,6 +816,8 @@ def load_usd(
                              "and no emitter with a finite end_time")
         spacing = _spacing_for_particles(sum(f.volume for f in volumes), built_emitters, particles,
                                          spacing_for_count)
+        if volumes and not built_emitters and all(f.geometry in ("Cube", "Sphere") for f in volumes):
+            spacing, resolution = closest_lattice(desc.fluids, particles, spacing)
 
     # --- two-way rigid coupling is WCSPH/DFSPH-only (coupling/fluid_rigid.py): refuse other methods up front
     coupled_method = config is not None and get_method(config.method).two_way_rigid
@@ -750,11 +841,17 @@ def load_usd(
     containers = _containers(world, result)
     _ignore_for_particles(world, result, desc.fluid_ignored)
     fluid_ranges = {}
+    filled = {}
     for f in desc.fluids:
         s = spacing if f.geometry != "Points" else f.spacing
         pos = fill_positions(f, s)
         if len(pos) == 0:
             raise UsdSchemaError(f.path, SPH_NS + "spacing", f"spacing {s:g} m leaves no particle inside the volume")
+        filled[f.path] = pos
+    check_fluid_placement(desc.fluids, filled, world, result)
+    for f in desc.fluids:
+        s = spacing if f.geometry != "Points" else f.spacing
+        pos = filled[f.path]
         if f.geometry == "Points":
             vel = f.point_velocities if f.point_velocities is not None else np.zeros(3)
             radii = 0.5 * f.point_widths if f.point_widths is not None else None
@@ -779,8 +876,16 @@ def load_usd(
     builder.gravity = world.gravity
     builder.replicate(world, worlds)
     model = builder.finalize(device=device)
-    stepper_emitters = [replicate_emitter(h, k * world.particle_count) for k in range(worlds)
-                        for h in emitter_handles if isinstance(h, Emitter)]
+    # world 0 steps the builder's own handle (one object: a rate set on scene.info["emitters"] takes effect);
+    # each emitter is labelled with its prim path (the viewer's rate controls)
+    stepper_emitters = []
+    for k in range(worlds):
+        for h, e in zip(emitter_handles, built_emitters, strict=True):
+            if not isinstance(h, Emitter):
+                continue
+            copy = h if k == 0 else replicate_emitter(h, k * world.particle_count)
+            copy.name = e.path if worlds == 1 else f"{e.path} (world {k})"
+            stepper_emitters.append(copy)
 
     # --- solvers
     frame_dt = 1.0 / desc.frame_rate
@@ -820,8 +925,65 @@ def load_usd(
     }
     if fixed_dt is not None:
         info["dt"] = float(fixed_dt)
+    if particles is not None and resolution:
+        info["resolution"] = resolution
     return Scene(name or Path(desc.path).stem, model, fluid, stepper, spacing or 0.0, containers, info,
                  cloth=cloth, rigid=rigid)
+
+
+def check_fluid_placement(fluids: list[FluidSpec], positions: dict, builder, result) -> None:
+    """Refuse, before any step, fluid that starts where it cannot: inside another fluid volume (the overlap
+    would start at twice the rest density) or outside every container of the stage (it would fall away or be
+    pushed in at once). ``positions``: fluid path -> world positions; ``builder``/``result``: after ``add_usd``."""
+    for k, a in enumerate(fluids):
+        for b in fluids[k + 1:]:
+            for inner, outer in ((b, a), (a, b)):
+                inside = int(np.count_nonzero(contains(outer, positions[inner.path], tolerance=-1e-9)))
+                if inside:
+                    raise UsdSchemaError(inner.path, None, f"overlaps the fluid {outer.path}: {inside} of its "
+                                         f"{len(positions[inner.path])} particles lie inside it (fluid volumes must "
+                                         "not overlap: the shared part would start at twice the rest density)")
+    shapes = _container_shapes(builder)
+    if not shapes:
+        return
+    names = {s: str(p) for p, s in result.get("path_shape_map", {}).items()}
+    for f in fluids:
+        pos = positions[f.path]
+        inside = np.zeros(len(pos), dtype=bool)
+        for _, test in shapes:
+            inside |= test(pos)
+        if not inside.all():
+            lo, hi = pos.min(axis=0), pos.max(axis=0)
+            where = ", ".join(names.get(s, f"shape {s}") for s, _ in shapes)
+            raise UsdSchemaError(f.path, None, f"{len(pos) - int(inside.sum())} of its {len(pos)} particles lie "
+                                 f"outside every container ({where}); the fluid spans {np.round(lo, 4).tolist()} .. "
+                                 f"{np.round(hi, 4).tolist()} m: move it inside (or drop newton:sph:container)")
+
+
+def _container_shapes(builder) -> list:
+    """(shape, inside test) of the static box and sphere containers of ``builder``; empty when a container is
+    of another kind or on a body (the placement check then does not apply)."""
+    import newton  # noqa: PLC0415
+
+    values = builder.custom_attributes["sph:container"].values
+    out = []
+    for s in range(builder.shape_count):
+        if int(values.get(s, 0)) != 1:
+            continue
+        geo = int(builder.shape_type[s])
+        if int(builder.shape_body[s]) >= 0 or geo not in (int(newton.GeoType.BOX), int(newton.GeoType.SPHERE)):
+            return []
+        tf = np.asarray(builder.shape_transform[s], dtype=np.float64)
+        center, (x, y, z, w) = tf[:3], tf[3:]
+        rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+        size = np.asarray(builder.shape_scale[s], dtype=np.float64)
+        if geo == int(newton.GeoType.BOX):
+            out.append((s, lambda p, c=center, r=rot, h=size: np.all(np.abs((p - c) @ r) <= h * (1 + 1e-9), axis=1)))
+        else:
+            out.append((s, lambda p, c=center, r=size[0]: np.linalg.norm(p - c, axis=1) <= r * (1 + 1e-9)))
+    return out
 
 
 def _ignore_for_particles(builder, result, paths: list[str]) -> None:
@@ -861,6 +1023,45 @@ def _spacing_for_particles(volume: float, emitters: list, particles: int, spacin
         mid = math.sqrt(lo * hi)
         lo, hi = (mid, hi) if count(mid) > particles else (lo, mid)
     return hi
+
+
+def closest_lattice(fluids: list[FluidSpec], particles: int, guess: float) -> tuple[float, str]:
+    """The lattice spacing, near ``guess``, whose fill of the fluid volumes gives the particle count closest to
+    ``particles`` (a lattice holds whole layers: a 0.5 m cube holds n^3 particles, 15^3 = 3,375 or
+    16^3 = 4,096, never 4,000), and a line that says so. Candidates: the spacings that fit a whole number of
+    layers across an axis of a volume's bounding box."""
+    def count(s):
+        return sum(len(fill_positions(f, s)) if f.geometry != "Points" else len(f.mesh_points) for f in fluids)
+
+    candidates = {guess}
+    volumes = [f for f in fluids if f.geometry != "Points"]
+    for f in volumes:
+        lo, hi = _bounds(f)
+        for extent in hi - lo:
+            k0 = extent / guess
+            for k in range(max(1, math.floor(k0) - 2), math.ceil(k0) + 3):
+                candidates.add(float(extent / k))
+    counted = sorted((count(s), s) for s in candidates if s > 0.0)
+    best_count, best = min(counted, key=lambda c: (abs(c[0] - particles), c[1] != guess, -c[1]))
+    below = max((c for c in counted if c[0] < best_count), default=None)
+    above = min((c for c in counted if c[0] > best_count), default=None)
+    shape = ""
+    if len(volumes) == 1 and volumes[0].geometry == "Cube" and _is_translation_scale(volumes[0].local_to_world):
+        lo, hi = _bounds(volumes[0])
+        dims = np.floor((hi - lo) / best + 1e-6).astype(int)
+        shape = f"a {' x '.join(str(d) for d in dims)} lattice, "
+    near = ", ".join(f"{c[0]:,d} at {c[1]:.4g} m" for c in (below, above) if c is not None)
+    return best, (f"{shape}whole layers at spacing {best:.4g} m, the count closest to {particles:,d} that the "
+                  f"volume{'s' if len(volumes) > 1 else ''} hold{'' if len(volumes) > 1 else 's'}"
+                  + (f" (next: {near})" if near else ""))
+
+
+def _bounds(spec: FluidSpec) -> tuple[np.ndarray, np.ndarray]:
+    """World bounding box of a Cube or Sphere fluid volume (what :func:`fill_positions` fills)."""
+    r = 0.5 * spec.size if spec.geometry == "Cube" else spec.radius
+    local = np.array([[x, y, z] for x in (-r, r) for y in (-r, r) for z in (-r, r)])
+    corners = _transform_points(local, spec.local_to_world)
+    return np.round(corners.min(axis=0), BOUND_ROUNDING), np.round(corners.max(axis=0), BOUND_ROUNDING)
 
 
 def _add_cloth(builder, c: ClothSpec) -> range:

@@ -15,7 +15,7 @@ import numpy as np
 
 SPH_NS = "newton:sph:"
 CLOTH_NS = "newton:cloth:"
-ROLES = ("fluid", "emitter")
+ROLES = ("fluid", "emitter", "surface")  # "surface": the recorder's water surface, an output a load leaves out
 EMITTER_SHAPES = ("circle", "rectangle")
 FLUID_GEOMETRY = ("Cube", "Sphere", "Mesh", "Points")
 

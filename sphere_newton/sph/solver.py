@@ -877,6 +877,31 @@ class SolverSPH(SolverBase, CouplingInterface):
         batched model. Host side."""
         self.method.reset(np.asarray(mask).reshape(-1) == 0)
 
+    def compute_density(self, state: newton.State) -> None:
+        """Write the densities and pressures of ``state``'s particles into ``state.sph`` as the next step's first
+        substep computes them (fluid and walls), without stepping: a recorder's frame 0 shows the initial state's
+        densities instead of zeros. Host side, not inside a captured step."""
+        model = self.model
+        n = model.particle_count
+        body_q = state.body_q if state.body_q is not None else self._no_bodies
+        self.body_qd = state.body_qd if state.body_qd is not None else self._no_body_qd
+        view = self._state_view(state)
+        if self.reorder is not None:
+            self.neighbors.build(self.params, view.x, view.flags, view.rest_density, view.world)
+            view = self.reorder.gather(self.neighbors.order, view, n)
+        tag = self.neighbors.build(self.params, view.x, view.flags, view.rest_density, view.world)
+        view = ParticleView(view.x, view.v, view.density, view.pressure, view.mass, view.flags, view.world,
+                            view.rest_density, carried=view.carried, tag=tag)
+        wp.launch(
+            compute_density, dim=n,
+            inputs=[self.params, self.colliders, body_q, self.body_qd, self.neighbors.grid_id, self.neighbors.cells,
+                    view.fluid(), self.neighbor_list, self.walls, model.gravity, self.status, self.stats],
+            device=model.device,
+        )
+        self.method.equation_of_state(view)
+        if self.reorder is not None:
+            self.reorder.scatter(self._state_view(state), n)
+
     def _container_domain(self, model: newton.Model, margin: float):
         """Union of the container shapes' bounding boxes, grown by ``margin`` (None if there are none)."""
         sph = model.sph

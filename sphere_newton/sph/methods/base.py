@@ -212,6 +212,10 @@ class PressureMethod(ABC):
     def prepare(self, view, body_q) -> None:  # noqa: B027 -- optional step
         """After the density pass, before the non-pressure forces."""
 
+    def equation_of_state(self, view) -> None:  # noqa: B027 -- only for methods that have one
+        """The pressures from the densities alone, for a method with an equation of state (frame 0 of a
+        recording, :meth:`SolverSPH.compute_density`); iterative methods leave them."""
+
     def forces(self, view, body_q) -> None:
         """Non-pressure accelerations into ``solver.accel`` (gravity, viscosity)."""
         self.solver.nonpressure_forces(view, wall_support=False)

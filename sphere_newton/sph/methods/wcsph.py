@@ -104,6 +104,9 @@ class WCSPH(PressureMethod):
         self._factor = wp.zeros(max(solver.model.particle_count, 1), dtype=float, device=solver.model.device)
 
     def prepare(self, view, body_q) -> None:
+        self.equation_of_state(view)
+
+    def equation_of_state(self, view) -> None:
         s = self.solver
         wp.launch(tait_equation, dim=s.model.particle_count, inputs=[s.params, view.fluid()], device=s.model.device)
 
