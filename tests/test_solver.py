@@ -61,7 +61,7 @@ def test_two_worlds_match_single_world_runs(variant):
     assert np.abs(x_both[world == 0] - x_both[world == 1]).max() > 1e-3
 
 
-@pytest.mark.parametrize("method", ["wcsph", "pcisph", "dfsph"])
+@pytest.mark.parametrize("method", ["wcsph", "pcisph", "dfsph", "iisph"])
 def test_captured_step_equals_uncaptured(method):
     ref = make_scene("hydrostatic", particles=256, method=method, device="cpu")
     cap = make_scene("hydrostatic", particles=256, method=method, device="cpu", capture=True)
@@ -202,7 +202,7 @@ def test_unrolled_captured_step_equals_unrolled_step():
     assert ref.fluid.diagnostics()["substeps_needed"] > n - 3
 
 
-@pytest.mark.parametrize("method", ["wcsph", "pcisph", "dfsph"])
+@pytest.mark.parametrize("method", ["wcsph", "pcisph", "dfsph", "iisph"])
 def test_neighbor_search_variants_agree(method):
     runs = {}
     for variant in ("hashgrid", "sorted", "cells"):

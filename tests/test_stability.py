@@ -10,7 +10,7 @@ from sphere_newton.bench.stability import run_fixed_dt
 from sphere_newton.scene import add_fluid_block, make_scene
 
 
-@pytest.mark.parametrize("method", ["wcsph", "pcisph", "dfsph"])
+@pytest.mark.parametrize("method", ["wcsph", "pcisph", "dfsph", "iisph"])
 def test_overlarge_dt_is_detected_and_raised(method):
     scene = make_scene("dambreak", particles=512, method=method, device="cpu", fixed_dt=0.02)
     with pytest.raises(SimulationDivergedError) as err:
