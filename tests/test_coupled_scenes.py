@@ -11,7 +11,7 @@ import warp as wp
 
 import newton
 from sphere_newton.scene import SCENES, make_scene
-from sphere_newton.sph.boundary import GEO_MESH, local_sdf
+from sphere_newton.colliders import GEO_MESH, local_sdf
 from sphere_newton.validation.buoyancy import BOX_HEIGHT, run_box
 from sphere_newton.validation.cloth_barrier import validate_cloth_barrier
 
