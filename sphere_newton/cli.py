@@ -458,7 +458,13 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.study == "performance":
         from .bench.performance import run_performance
 
+        path = out / "performance.json"
+        previous = json.loads(path.read_text()) if path.exists() else []
+        done = []
+
         def show(r):
+            done.append(r)  # written as each record comes, so a run stopped by a timeout keeps what it finished
+            report.write_json(path, previous + done)
             if "failure" in r:
                 print(f"  {r['scene']} {r['method']} {r['variant']} {r['particles']}: FAILED {r['failure']}")
                 return
@@ -469,8 +475,6 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         cmd = "sphere-newton bench performance " + " ".join(sys.argv[3:] if len(sys.argv) > 3 else [])
         records = run_performance(args.scenes, args.methods, args.variants, args.particles or [125_000], args.device,
                                   args.frames, args.profile, cmd.strip(), show, args.warmup, args.frame_dt)
-        path = out / "performance.json"
-        previous = json.loads(path.read_text()) if path.exists() else []
         report.write_json(path, previous + records)
         if args.json:
             print(json.dumps(records, default=_json_default))

@@ -93,8 +93,9 @@ def bench_scene(scene_name: str, method: str, particles: int, device: str | None
     n = fluid.fluid_count
     return {
         "card": card_name(device), "scene": scene_name, "method": method,
-        "variant": variant + ("+graph" if capture else ""), "particles": n, "neighbours_mean": neighbours_mean(scene),
-        "frames": frames, "substeps": substeps, "substeps_per_frame": substeps / frames,
+        "variant": variant + ("+graph" if capture else ""), "captured": bool(capture), "particles": n,
+        "neighbours_mean": neighbours_mean(scene), "frames": frames, "substeps": substeps,
+        "substeps_per_frame": substeps / frames, "frames_per_second": frames / wall, "wall_seconds": wall,
         "steps_per_second": sps, "particle_steps_per_second": sps * n,
         "bytes_per_particle": memory_per_particle(scene), "particles_lost": d["particles_lost"],
         "_scene": scene,
@@ -140,14 +141,22 @@ def roofline(card: str, particles: int, method: str) -> dict:
 def run_performance(scenes=("cube",), methods=("wcsph",), variants=("hashgrid", "sorted"), particles=(125_000,),
                     device: str | None = None, frames: int = 30, profile: bool = False, command: str = "",
                     progress=None, warmup: int = 5, frame_dt: float | None = None) -> list[dict]:
-    """Every scene x method x variant x particle count, graph-captured; one record each (see the module doc)."""
+    """Every scene x method x variant x particle count, graph-captured where the scene allows it (a scene whose
+    stepper refuses capture, e.g. one with emitters or fluid-cloth lock-step, runs uncaptured and its record
+    says so: ``captured`` False, ``capture_refused``); one record each (see the module doc)."""
     records = []
     for scene_name in scenes:
         for n in particles:
             for method in methods:
                 for variant in variants:
                     try:
-                        r = bench_scene(scene_name, method, n, device, variant, True, frames, warmup, frame_dt)
+                        try:
+                            r = bench_scene(scene_name, method, n, device, variant, True, frames, warmup, frame_dt)
+                        except ValueError as e:
+                            if "capture" not in str(e):
+                                raise
+                            r = bench_scene(scene_name, method, n, device, variant, False, frames, warmup, frame_dt)
+                            r["capture_refused"] = str(e)
                     except Exception as e:  # noqa: BLE001 - a failing configuration is reported, the rest go on
                         r = {"card": card_name(device), "scene": scene_name, "method": method, "variant": variant,
                              "particles": n, "failure": f"{type(e).__name__}: {e}"}
