@@ -173,19 +173,19 @@ def roofline_rows(r: dict) -> list[dict]:
 
 def goals(current: list[dict], long: dict | None, envs: list[dict]) -> str:
     rows = []
-    cube = ok(current, scene="cube", method="wcsph", particles=None) or []
-    cube = [r for r in ok(current, scene="cube", method="wcsph") if 100_000 <= r["particles"] <= 130_000]
+    cube = [r for r in ok(current, scene="cube", method="wcsph") if r.get("part") == "cube_wcsph"]
     best = max(cube, key=lambda r: r["steps_per_second"], default=None)
     if best:
         c = short_card(best["card"])
         met = best["steps_per_second"] >= GOAL_CUBE_STEPS
         note = "" if c == "H100" else f" (measured on an {c}; the goal names an H100)"
         rows.append({"goal": "Cube 125k WCSPH >= 7,000 steps/s (H100)",
-                     "measured": f"{best['steps_per_second']:,.0f} steps/s, `{base_variant(best)}`, {c}{note}",
+                     "measured": f"{best['steps_per_second']:,.0f} steps/s at {best['particles']:,} particles, "
+                                 f"`{base_variant(best)}`, {c}{note}",
                      "met": "yes" if met else f"no ({best['steps_per_second'] / GOAL_CUBE_STEPS:.2f}x of it)"})
     else:
         rows.append({"goal": "Cube 125k WCSPH >= 7,000 steps/s (H100)", "measured": "not measured", "met": "-"})
-    large = [r for r in ok(current, scene="cube") if r["particles"] >= 1_000_000]
+    large = [r for r in ok(current) if r["particles"] >= 1_000_000 and r.get("part", "").startswith(("scaling", "cube"))]
     bl = max(large, key=lambda r: r["particle_steps_per_second"], default=None)
     rows.append({"goal": ">= 1.5 G particle-steps/s at >= 1M particles",
                  "measured": (f"{bl['particle_steps_per_second'] / 1e9:.3f} G at {bl['particles']:,} particles "
@@ -250,8 +250,9 @@ def tables(res: list[dict]) -> str:
         out += [f"Results folder `{f['folder']}` ({f['card'] or 'card unknown'}"
                 + (f", code at commit {f['commit'][:10]}" if f.get("commit") else "") + "); parts:", ""]
         out += [f"- `{s}`" for s in f["status"]] + [""]
-    cube = [r for r in current if r.get("scene") == "cube" and 100_000 <= r.get("particles", 0) <= 130_000
-            and r.get("part", "").startswith("cube_")]
+    cube = [r for r in current if r.get("scene") == "cube" and r.get("part", "").startswith("cube_")]
+    order = {"wcsph": 0, "dfsph": 1, "pcisph": 2}
+    cube.sort(key=lambda r: (order.get(r.get("method"), 9), r.get("variant", "")))
     if cube:
         out += ["### Cube, 125k particles, every method and neighbour variant", "",
                 format_table([fmt_record(r) for r in cube], COLS), "",
