@@ -35,7 +35,14 @@ def neighbours_mean(scene) -> float:
     x = scene.state.particle_q.numpy()
     h = scene.fluid.support_radius
     sample = x[:: max(1, len(x) // 2000)]
-    return float(np.mean([int((np.linalg.norm(x - p, axis=1) < h).sum()) - 1 for p in sample]))
+    try:  # a k-d tree: seconds at 8M particles, where the brute-force loop below takes minutes
+        from scipy.spatial import cKDTree  # noqa: PLC0415
+
+        counts = cKDTree(x).query_ball_point(sample, h, return_length=True, workers=-1)
+        return float(np.mean(counts) - 1.0)
+    except Exception:  # noqa: BLE001 - no SciPy (or an old one): brute force on a smaller sample
+        sample = sample[:: max(1, len(sample) * len(x) // 50_000_000)]
+        return float(np.mean([int((np.linalg.norm(x - p, axis=1) < h).sum()) - 1 for p in sample]))
 
 
 def memory_per_particle(scene) -> float:
