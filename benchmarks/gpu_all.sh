@@ -41,7 +41,7 @@ ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$ROOT"
 export PYTHONUNBUFFERED=1
 export MUJOCO_GL=${MUJOCO_GL:-disable}  # no rendering: MuJoCo steps the Pour cup only
-[ -n "${PYTHONPATH:-}" ] && export PYTHONPATH="$ROOT:$PYTHONPATH" || export PYTHONPATH="$ROOT"
+[ -n "${PYTHONPATH:-}" ] && export PYTHONPATH="$ROOT:$ROOT/envs:$PYTHONPATH" || export PYTHONPATH="$ROOT:$ROOT/envs"
 START=$(date +%s)
 mkdir -p "$OUT" "$WORK"
 LOG=$OUT/gpu_all.log
