@@ -17,11 +17,18 @@
 #   mkdir -p docs/gpu/DATE_CARD && tar xzf results.tgz -C docs/gpu/DATE_CARD
 #   python benchmarks/perf_report.py docs/gpu/DATE_CARD
 #
-# Calls (session checkout root; bundles from `../shared/gpu/pack.sh gymnasium farama-notifications` and
-# benchmarks/gpu_extra.sh, see ../shared/gpu/README.md; the machine goes cold ~30 s after a call):
+# Calls (session checkout root; the machine goes cold ~30 s after a call, so make them one after the other):
 #   1. carry [".gpu/a"]:  bash .gpu/a/stage.sh && mkdir -p /opt/sphere-gpu/extra
-#   2. carry [".gpu/c"]:  cp .gpu/c/*.whl /opt/sphere-gpu/extra/    (usd-core, mujoco wheels)
+#   2. carry [".gpu/c"]:  python3 -m pip install -q --no-index --no-deps --no-compile --target /opt/sphere-site \
+#                           .gpu/c/*.whl        (or: cp .gpu/c/*.whl /opt/sphere-gpu/extra/; installed below)
 #   3. carry [".gpu/b"]:  source .gpu/b/install.sh && bash benchmarks/gpu_all.sh
+# Bundles (CPU machine, project root): `../shared/gpu/pack.sh gymnasium` writes .gpu/a and .gpu/b (pack.sh stops
+# at an extra that is neither installed nor pinned: fetch such a wheel into .gpu/b/wheels by hand, e.g.
+# farama-notifications==0.0.4, which gymnasium needs); .gpu/c (usd-core for the USD scenes, the Cube included,
+# and MuJoCo for Pour, ~59 MB):
+#   python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp \
+#     --platform manylinux_2_28_x86_64 --platform manylinux2014_x86_64 -d .gpu/c usd-core==26.8 \
+#     newton-usd-schemas==0.6.0 mujoco==3.17.0 mujoco-warp==3.17.0 glfw importlib-resources
 # Again on a machine already set up: export PYTHONPATH=/opt/sphere-site:$PWD; PARTS="long spheric2" bash ...
 #
 # CPU check with tiny sizes (no GPU): SMOKE=1 SCALE=10 TOTAL=5000 bash benchmarks/gpu_all.sh   (device cpu)
