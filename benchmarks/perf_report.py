@@ -110,6 +110,7 @@ def fmt_record(r: dict) -> dict:
         return {"card": short_card(r["card"]), "scene": r["scene"], "method": r["method"].upper(),
                 "variant": r["variant"], "particles": f"{r['particles']:,}",
                 "steps/s": "failed: " + r["failure"][:90].replace("|", "/")}
+    fps = r.get("frames_per_second", r["steps_per_second"] / max(r.get("substeps_per_frame", 1), 1e-9))
     return {
         "card": short_card(r["card"]),
         "scene": r["scene"],
@@ -122,7 +123,7 @@ def fmt_record(r: dict) -> dict:
         "G particle-steps/s": f"{r['particle_steps_per_second'] / 1e9:.3f}",
         "steps/frame": f"{r.get('substeps_per_frame', 0):.1f}",
         "B/particle": f"{r.get('bytes_per_particle', 0):,.0f}",
-        "frames/s": f"{r.get('frames_per_second', r['steps_per_second'] / max(r.get('substeps_per_frame', 1), 1e-9)):.1f}",
+        "frames/s": f"{fps:.1f}",
     }
 
 
@@ -171,7 +172,15 @@ def roofline_rows(r: dict) -> list[dict]:
     return rows
 
 
+def is_gpu(card) -> bool:
+    return short_card(card) in ("H100", "H200", "A100", "RTX") or "NVIDIA" in str(card)
+
+
 def goals(current: list[dict], long: dict | None, envs: list[dict]) -> str:
+    """The issue's goals against the GPU records (a CPU record, e.g. of a SMOKE run, counts for none)."""
+    current = [r for r in current if is_gpu(r.get("card", ""))]
+    envs = [e for e in envs if is_gpu(e.get("device", ""))]
+    long = long if long and is_gpu(long.get("card", "")) else None
     rows = []
     cube = [r for r in ok(current, scene="cube", method="wcsph") if r.get("part") == "cube_wcsph"]
     best = max(cube, key=lambda r: r["steps_per_second"], default=None)
@@ -184,12 +193,15 @@ def goals(current: list[dict], long: dict | None, envs: list[dict]) -> str:
                                  f"`{base_variant(best)}`, {c}{note}",
                      "met": "yes" if met else f"no ({best['steps_per_second'] / GOAL_CUBE_STEPS:.2f}x of it)"})
     else:
-        rows.append({"goal": "Cube 125k WCSPH >= 7,000 steps/s (H100)", "measured": "not measured", "met": "-"})
-    large = [r for r in ok(current) if r["particles"] >= 1_000_000 and r.get("part", "").startswith(("scaling", "cube"))]
+        rows.append({"goal": "Cube 125k WCSPH >= 7,000 steps/s (H100)", "measured": "not measured on a GPU",
+                     "met": "-"})
+    large = [r for r in ok(current)
+             if r["particles"] >= 1_000_000 and r.get("part", "").startswith(("scaling", "cube"))]
     bl = max(large, key=lambda r: r["particle_steps_per_second"], default=None)
     rows.append({"goal": ">= 1.5 G particle-steps/s at >= 1M particles",
                  "measured": (f"{bl['particle_steps_per_second'] / 1e9:.3f} G at {bl['particles']:,} particles "
-                              f"(Cube WCSPH `{base_variant(bl)}`, {short_card(bl['card'])})") if bl else "not measured",
+                              f"(Cube WCSPH `{base_variant(bl)}`, {short_card(bl['card'])})")
+                 if bl else "not measured on a GPU",
                  "met": ("yes" if bl["particle_steps_per_second"] >= GOAL_LARGE_PSTEPS else "no") if bl else "-"})
     sph2 = ok(current, scene="spheric2")
     b2 = max(sph2, key=lambda r: r["particle_steps_per_second"], default=None)
@@ -206,7 +218,7 @@ def goals(current: list[dict], long: dict | None, envs: list[dict]) -> str:
                      "met": ("yes" if g > tng and ms < tn else ("against DualSPHysics only" if g > dsg and ms < ds
                                                                  else "no"))})
     else:
-        rows.append({"goal": "SPHERIC Test 2 faster than DualSPHysics / TNL-SPH", "measured": "not measured",
+        rows.append({"goal": "SPHERIC Test 2 faster than DualSPHysics / TNL-SPH", "measured": "not measured on a GPU",
                      "met": "-"})
     for scene in ("waterfall", "bunny"):
         rs = ok(current, scene=scene)
@@ -218,7 +230,8 @@ def goals(current: list[dict], long: dict | None, envs: list[dict]) -> str:
                          "measured": f"{f:.1f} frames/s ({r['particles']:,} particles, {r['method'].upper()}, {cap}, "
                                      f"{short_card(r['card'])})", "met": "yes" if f >= GOAL_FPS else "no"})
         else:
-            rows.append({"goal": f"{scene.capitalize()} >= 60 frames/s", "measured": "not measured", "met": "-"})
+            rows.append({"goal": f"{scene.capitalize()} >= 60 frames/s", "measured": "not measured on a GPU",
+                         "met": "-"})
     e1024 = [e for e in envs if int(e["worlds"]) == 1024]
     if e1024:
         txt = ", ".join(f"{e['task']} {float(e['env_steps_per_s']):,.0f}" for e in e1024)
@@ -228,7 +241,7 @@ def goals(current: list[dict], long: dict | None, envs: list[dict]) -> str:
                      "met": "yes" if met else ("some tasks" if any(float(e["env_steps_per_s"]) >= GOAL_ENV_STEPS
                                                                   for e in e1024) else "no")})
     else:
-        rows.append({"goal": ">= 20,000 env-steps/s at 1,024 worlds", "measured": "not measured", "met": "-"})
+        rows.append({"goal": ">= 20,000 env-steps/s at 1,024 worlds", "measured": "not measured on a GPU", "met": "-"})
     if long:
         if "failure" in long:
             m = f"failed after {long.get('substeps', 0):,} substeps: {long['failure'][:80]}"
@@ -238,6 +251,9 @@ def goals(current: list[dict], long: dict | None, envs: list[dict]) -> str:
         rows.append({"goal": "Cube 1e5 substeps, particle count unchanged, no divergence", "measured": m,
                      "met": "yes" if long.get("substeps", 0) >= 100_000 and long.get("particle_count_unchanged")
                      else ("partly (fewer substeps)" if long.get("particle_count_unchanged") else "no")})
+    else:
+        rows.append({"goal": "Cube 1e5 substeps, particle count unchanged, no divergence",
+                     "measured": "not measured on a GPU", "met": "-"})
     return format_table(rows, ["goal", "measured", "met"])
 
 
@@ -254,7 +270,7 @@ def tables(res: list[dict]) -> str:
     order = {"wcsph": 0, "dfsph": 1, "pcisph": 2}
     cube.sort(key=lambda r: (order.get(r.get("method"), 9), r.get("variant", "")))
     if cube:
-        out += ["### Cube, 125k particles, every method and neighbour variant", "",
+        out += ["### Cube, every method and neighbour variant (125k particles on a GPU)", "",
                 format_table([fmt_record(r) for r in cube], COLS), "",
                 f"Command (per method): `{cube[0]['command']}`", ""]
     prof = [r for r in cube if r.get("kernels") and "failure" not in r]
@@ -292,7 +308,8 @@ def tables(res: list[dict]) -> str:
         row = {k: long.get(k) for k in keys if k in long}
         if "card" in row:
             row["card"] = short_card(row["card"])
-        out += ["### Long run (Cube 125k, WCSPH, up to 1e5 substeps)", "", format_table([row], list(row)), "",
+        out += ["### Long run (Cube, WCSPH, up to 1e5 substeps; 125k particles on a GPU)", "",
+                format_table([row], list(row)), "",
                 f"Command: `{long.get('command', '')}`", ""]
     sph2 = [r for r in current if r.get("scene") == "spheric2"]
     if sph2:
@@ -311,7 +328,8 @@ def tables(res: list[dict]) -> str:
             for s in ok(sph2):
                 prow.append({"code": f"sphere-newton `{base_variant(s)}` ({short_card(s['card'])})",
                              "fluid particles": f"{s['particles']:,}", "all particles": "(walls are a continuum)",
-                             "neighbours": f"{s['neighbours_mean']:.0f}", "ms/step": f"{1e3 / s['steps_per_second']:.2f}",
+                             "neighbours": f"{s['neighbours_mean']:.0f}",
+                             "ms/step": f"{1e3 / s['steps_per_second']:.2f}",
                              "G particle-steps/s (all)": f"{s['particle_steps_per_second'] / 1e9:.3f}",
                              "G fluid particle-steps/s": f"{s['particle_steps_per_second'] / 1e9:.3f}"})
             out += ["Peers at dp = 0.01 m (../shared/validation_data/perf_sph_benchmarks_H100_spheric_test2.csv; "
@@ -335,14 +353,16 @@ def tables(res: list[dict]) -> str:
     cloth = next((f["cloth"] for f in res if f["cloth"]), "")
     if cloth:
         card = next((short_card(f["card"]) for f in res if f["cloth"]), "")
-        out += [f"### Cloth solvers, hanging cloth and drape ({card}, benchmarks/bench_cloth.py)", "", cloth.strip(), ""]
+        out += [f"### Cloth solvers, hanging cloth and drape ({card}, benchmarks/bench_cloth.py)", "", cloth.strip(),
+                ""]
     return "\n".join(out)
 
 
 def plot_scaling(current: list[dict], path: Path) -> bool:
     plt = _pyplot()
-    scaling = sorted([r for r in ok(current) if r.get("part", "").startswith("scaling")], key=lambda r: r["particles"])
-    if plt is None or len(scaling) < 2:
+    scaling = sorted([r for r in ok(current) if r.get("part", "").startswith("scaling") and is_gpu(r["card"])],
+                     key=lambda r: r["particles"])
+    if plt is None or len(scaling) < 2:  # a GPU curve only (a CPU smoke run draws none)
         return False
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
     ax.plot([r["particles"] for r in scaling], [r["particle_steps_per_second"] / 1e9 for r in scaling], "o-",
@@ -385,8 +405,7 @@ def main(argv=None) -> int:
     path = docs / "performance.json"
     sources = {f["folder"] for f in res}
     old = json.loads(path.read_text()) if path.exists() else []
-    older = [dict(r, status="older code") for r in old if r.get("source") not in sources and r.get("status") != "current"]
-    older += [dict(r, status="older code") for r in old if r.get("status") == "current" and r.get("source") not in sources]
+    older = [dict(r, status="older code") for r in old if r.get("source") not in sources]
     path.write_text(json.dumps(current + older, indent=1, default=str) + "\n")
     md = docs / "performance.md"
     text = md.read_text() if md.exists() else "# Performance\n"
