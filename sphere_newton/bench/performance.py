@@ -36,7 +36,14 @@ def neighbours_mean(scene) -> float:
     x = scene.state.particle_q.numpy()
     h = scene.fluid.support_radius
     sample = x[:: max(1, len(x) // 2000)]
-    return float(np.mean([int((np.linalg.norm(x - p, axis=1) < h).sum()) - 1 for p in sample]))
+    try:  # a k-d tree: seconds at 8M particles, where the brute-force loop below takes minutes
+        from scipy.spatial import cKDTree  # noqa: PLC0415
+
+        counts = cKDTree(x).query_ball_point(sample, h, return_length=True, workers=-1)
+        return float(np.mean(counts) - 1.0)
+    except Exception:  # noqa: BLE001 - no SciPy (or an old one): brute force on a smaller sample
+        sample = sample[:: max(1, len(sample) * len(x) // 50_000_000)]
+        return float(np.mean([int((np.linalg.norm(x - p, axis=1) < h).sum()) - 1 for p in sample]))
 
 
 def memory_per_particle(scene) -> float:
@@ -94,8 +101,9 @@ def bench_scene(scene_name: str, method: str, particles: int, device: str | None
     n = fluid.fluid_count
     return {
         "card": card_name(device), "scene": scene_name, "method": method,
-        "variant": variant + ("+graph" if capture else ""), "particles": n, "neighbours_mean": neighbours_mean(scene),
-        "frames": frames, "substeps": substeps, "substeps_per_frame": substeps / frames,
+        "variant": variant + ("+graph" if capture else ""), "captured": bool(capture), "particles": n,
+        "neighbours_mean": neighbours_mean(scene), "frames": frames, "substeps": substeps,
+        "substeps_per_frame": substeps / frames, "frames_per_second": frames / wall, "wall_seconds": wall,
         "steps_per_second": sps, "particle_steps_per_second": sps * n,
         "bytes_per_particle": memory_per_particle(scene), "particles_lost": d["particles_lost"],
         "_scene": scene,
@@ -141,14 +149,22 @@ def roofline(card: str, particles: int, method: str) -> dict:
 def run_performance(scenes=("cube",), methods=("wcsph",), variants=("hashgrid", "sorted"), particles=(125_000,),
                     device: str | None = None, frames: int = 30, profile: bool = False, command: str = "",
                     progress=None, warmup: int = 5, frame_dt: float | None = None) -> list[dict]:
-    """Every scene x method x variant x particle count, graph-captured; one record each (see the module doc)."""
+    """Every scene x method x variant x particle count, graph-captured where the scene allows it (a scene whose
+    stepper refuses capture, e.g. one with emitters or fluid-cloth lock-step, runs uncaptured and its record
+    says so: ``captured`` False, ``capture_refused``); one record each (see the module doc)."""
     records = []
     for scene_name in scenes:
         for n in particles:
             for method in methods:
                 for variant in variants:
                     try:
-                        r = bench_scene(scene_name, method, n, device, variant, True, frames, warmup, frame_dt)
+                        try:
+                            r = bench_scene(scene_name, method, n, device, variant, True, frames, warmup, frame_dt)
+                        except ValueError as e:
+                            if "capture" not in str(e):
+                                raise
+                            r = bench_scene(scene_name, method, n, device, variant, False, frames, warmup, frame_dt)
+                            r["capture_refused"] = str(e)
                     except Exception as e:  # noqa: BLE001 - a failing configuration is reported, the rest go on
                         r = {"card": card_name(device), "scene": scene_name, "method": method, "variant": variant,
                              "particles": n, "failure": f"{type(e).__name__}: {e}"}
