@@ -29,6 +29,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sphere_newton.bench.report import _pyplot, format_table  # noqa: E402
 
+GOAL_METHOD = "wcsph"
+"""The method the Cube goals and the roofline are stated for (issue 18: the 125k Cube, WCSPH)."""
+
 
 def _find_peers() -> Path:
     name = "shared/validation_data/perf_sph_benchmarks_H100_spheric_test2.csv"
@@ -182,7 +185,7 @@ def goals(current: list[dict], long: dict | None, envs: list[dict]) -> str:
     envs = [e for e in envs if is_gpu(e.get("device", ""))]
     long = long if long and is_gpu(long.get("card", "")) else None
     rows = []
-    cube = [r for r in ok(current, scene="cube", method="wcsph") if r.get("part") == "cube_wcsph"]
+    cube = [r for r in ok(current, scene="cube", method=GOAL_METHOD) if r.get("part") == "cube_wcsph"]
     best = max(cube, key=lambda r: r["steps_per_second"], default=None)
     if best:
         c = short_card(best["card"])
@@ -274,7 +277,7 @@ def tables(res: list[dict]) -> str:
                 format_table([fmt_record(r) for r in cube], COLS), "",
                 f"Command (per method): `{cube[0]['command']}`", ""]
     prof = [r for r in cube if r.get("kernels") and "failure" not in r]
-    wc = [r for r in prof if r["method"] == "wcsph"]
+    wc = [r for r in prof if r["method"] == GOAL_METHOD]
     if wc:
         r = max(wc, key=lambda r: r["steps_per_second"])
         rows = roofline_rows(r)
