@@ -535,7 +535,7 @@ def test_rigid_bodies_need_wcsph_or_dfsph(tmp_path):
     water.GetAttribute("newton:sph:method").Set("pcisph")
     st.GetRootLayer().Save()
     with pytest.raises(UsdSchemaError, match=r"^/World/Water\.newton:sph:method: is 'pcisph' \(set on this prim\)"
-                       r".*rigid bodies.*'wcsph' or 'dfsph'"):
+                       r".*rigid bodies.*methods wcsph, dfsph, iisph"):
         load_usd(tmp_path / "r.usda", device="cpu")
     scene = load_usd(tmp_path / "r.usda", device="cpu", method="wcsph")
     assert scene.stepper.fluid_rigid is not None

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import warp as wp
 
-from ..checks import check_bool, check_range
+from ..checks import check_range
 from ..diagnostics import F_DT, F_ERR_MAX, F_ERR_MEAN, F_ERR_SUM, S_ITER, S_ITER_TOTAL, launch_fold, stripe_add, \
     stripe_max
 from ..params import FluidParams, wall_support_accel
@@ -46,12 +46,13 @@ class IISPHOptions(IterativeOptions):
 
     tolerance: float = 5.0e-4
     relaxation: float = 0.5
-    warm_start: bool = True
+    warm_start: float = 0.5
+    """The fraction of the last substep's pressures a solve starts from (0: from zero)."""
 
     def validate(self, prefix: str) -> None:
         super().validate(prefix)
         check_range(f"{prefix}_relaxation", self.relaxation, 0.0, 1.0, lo_open=True)
-        check_bool(f"{prefix}_warm_start", self.warm_start)
+        check_range(f"{prefix}_warm_start", self.warm_start, 0.0, 1.0)
 
 
 @wp.kernel
@@ -168,7 +169,6 @@ class IISPH(PressureMethod):
     Options = IISPHOptions
     description = "implicit incompressible: the pressure Poisson equation by relaxed Jacobi"
     two_way_rigid = True
-    validation_overrides = {"iteration_target": 0}
     style = ("tab:purple", "D", "-.")
     profile_kernels = ("pressure_response", "nonpressure_forces", "iisph_begin", "iisph_pressure_accel",
                        "iisph_relax")
@@ -198,7 +198,7 @@ class IISPH(PressureMethod):
         n = s.model.particle_count
         fp = view.fluid()
         p = view.carried[0]
-        warm = 0.5 if self.options.warm_start else 0.0
+        warm = float(self.options.warm_start)
         s.advance_velocity(view, s.accel, s.accel_p, self.v_adv)
         wp.launch(iisph_begin, dim=n,
                   inputs=[s.params, warm, fp, s.neighbor_list, s.walls, self.v_adv, s.stats, p, self.source],
