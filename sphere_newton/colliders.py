@@ -75,6 +75,17 @@ class ColliderShapes:
     def count(self) -> int:
         return len(self.indices)
 
+    def fill(self, struct) -> None:
+        """Set a solver's collider struct's ``count``, ``geo_type``, ``transform``, ``body``, ``scale``,
+        ``source`` and ``world`` from these rows."""
+        struct.count = self.count
+        struct.geo_type = self.geo_type
+        struct.transform = self.transform
+        struct.body = self.body
+        struct.scale = self.scale
+        struct.source = self.source
+        struct.world = self.world
+
 
 def gather_colliders(model: newton.Model, user: str = "particles", containers: bool = True) -> ColliderShapes:
     """Gather the model's particle colliders (see the module doc) onto the model's device.

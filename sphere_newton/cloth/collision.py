@@ -316,11 +316,5 @@ def build_cloth_colliders(model: newton.Model) -> ClothColliders:
     ``ValueError`` naming an unsupported shape."""
     g = gather_colliders(model, user="the cloth solver", containers=False)
     c = ClothColliders()
-    c.count = g.count
-    c.geo_type = g.geo_type
-    c.transform = g.transform
-    c.body = g.body
-    c.scale = g.scale
-    c.source = g.source
-    c.world = g.world
+    g.fill(c)
     return c

@@ -336,13 +336,7 @@ def build_colliders(model: newton.Model, kernel: str, support_ratio: float = 2.0
     types = model.shape_type.numpy() if model.shape_count else np.zeros(0, np.int32)
     sph = getattr(model, "sph", None)
     c = Colliders()
-    c.count = g.count
-    c.geo_type = g.geo_type
-    c.transform = g.transform
-    c.body = g.body
-    c.scale = g.scale
-    c.source = g.source
-    c.world = g.world
+    g.fill(c)
     c.container = g.container
     container = g.container.numpy()
     table = _wall_table(kernel, support_ratio)

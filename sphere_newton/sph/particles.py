@@ -79,9 +79,16 @@ class ParticleView:
     rest_density: wp.array
     carried: list = field(default_factory=list)
     tag: wp.array | None = None
+    _struct: FluidParticles | None = field(default=None, repr=False, compare=False)
 
     def fluid(self) -> FluidParticles:
-        """The arrays as the :class:`FluidParticles` struct the fluid kernels take (world = the grid tag)."""
+        """The arrays as the :class:`FluidParticles` struct the fluid kernels take (world = the grid tag); made
+        once per view, so a substep's launches do not rebuild it."""
+        if self._struct is None:
+            self._struct = self._make_struct()
+        return self._struct
+
+    def _make_struct(self) -> FluidParticles:
         fp = FluidParticles()
         fp.x = self.x
         fp.v = self.v
@@ -91,10 +98,4 @@ class ParticleView:
         fp.rest_density = self.rest_density
         fp.density = self.density
         fp.pressure = self.pressure
-        return fp
-
-    def with_velocity(self, v: wp.array) -> FluidParticles:
-        """:meth:`fluid` with other velocities (e.g. a method's predicted ones)."""
-        fp = self.fluid()
-        fp.v = v
         return fp
