@@ -44,3 +44,25 @@ def test_iteration_count_shrinks_the_step():
     assert d_free["dt"] == pytest.approx(free.fluid.config.dt_max)
     assert d_tight["dt"] < 0.75 * d_free["dt"]
     assert d_tight["substeps"] > d_free["substeps"]
+
+
+def _energy(scene) -> float:
+    x = scene.state.particle_q.numpy()
+    v = scene.state.particle_qd.numpy()
+    m = scene.model.particle_mass.numpy()
+    return float(np.sum(0.5 * m * (v * v).sum(axis=1) + m * 9.81 * x[:, 2]))
+
+
+@pytest.mark.parametrize("short", [1.0e-6, 1.0e-5])
+def test_a_short_step_puts_no_energy_into_the_fluid(short):
+    """A caller's step far below the CFL step (a lock-step piece, a user's loop) neither turns the column's
+    residual compression into velocity nor over-pushes the next, longer step through the warm start."""
+    scene = make_scene("dambreak", particles=512, method="dfsph", device="cpu")
+    for _ in range(6):
+        scene.stepper.step()
+    fluid, state = scene.fluid, scene.state
+    before = _energy(scene)
+    fluid.step(state, state, None, None, short)  # raised "speed above the limit" (18 m/s) before
+    fluid.step(state, state, None, None, scene.frame_dt)
+    assert _energy(scene) <= before
+    assert float(np.linalg.norm(state.particle_qd.numpy(), axis=1).max()) < 2.0  # the collapse runs at ~1.2 m/s

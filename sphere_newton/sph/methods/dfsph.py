@@ -33,6 +33,7 @@ from ..checks import check_bool, check_int, check_range
 from ..diagnostics import (
     F_DIV_ERR,
     F_DT,
+    F_DT_CFL,
     F_ERR_MAX,
     F_ERR_MEAN,
     F_ERR_SUM,
@@ -83,14 +84,36 @@ class DFSPHOptions(IterativeOptions):
 
 
 @wp.kernel
-def dfsph_begin(warm_start: float, fp: FluidParticles, kappa_sum: wp.array[float], kappa: wp.array[float]):
-    """Start a solve: ``k`` from the previous substep, times ``warm_start`` (0 = cold start)."""
+def dfsph_begin(
+    warm_start: float,
+    power: float,
+    slot: int,
+    stats: wp.array[wp.float32],
+    last_dt: wp.array[float],
+    fp: FluidParticles,
+    kappa_sum: wp.array[float],
+    kappa: wp.array[float],
+):
+    """Start a solve: ``k`` from the previous substep, times ``warm_start`` (0 = cold start), and times
+    ``(dt_prev / dt)^power`` when the step grew: a ``k`` that corrected an error within a short step would
+    push ``(dt / dt_prev)^power`` times too hard over a longer one (``power`` 2 for the density solve, 1 for
+    the divergence solve, the powers of ``dt`` in their increments)."""
     i = wp.tid()
     k = float(0.0)
     if fluid_at(fp, i):
-        k = warm_start * kappa_sum[i]
+        scale = warm_start
+        prev = last_dt[slot]
+        dt = stats[F_DT]
+        if prev > 0.0 and prev < dt:
+            scale = scale * wp.pow(prev / dt, power)
+        k = scale * kappa_sum[i]
     kappa[i] = k
     kappa_sum[i] = k
+
+
+@wp.kernel
+def dfsph_remember_dt(slot: int, stats: wp.array[wp.float32], last_dt: wp.array[float]):
+    last_dt[slot] = stats[F_DT]
 
 
 @wp.kernel
@@ -147,7 +170,11 @@ def dfsph_error(
     new = float(0.0)
     err = float(0.0)
     if mode == DENSITY_SOLVE:
-        e = rho - rho0 + dt * rate
+        # the compression already there is removed over at least half the CFL step (the shortest substep an
+        # even split of a step takes): a shorter step, asked for by a caller, would turn it into a velocity of
+        # error / dt and so into kinetic energy that no force put there
+        relax = wp.min(1.0, 2.0 * dt / stats[F_DT_CFL])
+        e = (rho - rho0) * relax + dt * rate
         new = old + wp.max(e, 0.0) * factor[i] / (dt * dt)
         err = wp.max(e, 0.0) / rho0
     else:
@@ -197,6 +224,7 @@ class DFSPH(PressureMethod):
         self.factor = wp.zeros(n, dtype=float, device=device)
         self.v_pred = wp.zeros(n, dtype=wp.vec3, device=device)
         self._wall_factor = wp.zeros(n, dtype=float, device=device)
+        self._last_dt = wp.zeros(2, dtype=float, device=device)  # the substep of each solve's last start
         o = options
         inf = float("inf")
         self.density_rule = stop_rule(o.tolerance, o.max_error, o.min_iterations, o.max_iterations)
@@ -208,12 +236,15 @@ class DFSPH(PressureMethod):
         device = s.model.device
         n = s.model.particle_count
         warm = 0.5 if self.options.warm_start else 0.0
+        slot = 0 if mode == DENSITY_SOLVE else 1
         fp = view.fluid()
         density = mode == DENSITY_SOLVE
         iter_slot, total_slot = (S_ITER, S_ITER_TOTAL) if density else (S_DIV_ITER, S_DIV_ITER_TOTAL)
         rule = self.density_rule if density else self.divergence_rule
         error_slot = F_ERR_MEAN if density else F_DIV_ERR
-        wp.launch(dfsph_begin, dim=n, inputs=[warm, fp, kappa_sum, self.kappa], device=device)
+        wp.launch(dfsph_begin, dim=n, inputs=[warm, 2.0 - float(slot), slot, s.stats, self._last_dt, fp, kappa_sum,
+                                              self.kappa], device=device)
+        wp.launch(dfsph_remember_dt, dim=1, inputs=[slot, s.stats, self._last_dt], device=device)
         wp.launch(begin_iterations, dim=1, inputs=[iter_slot, s.status], device=device)
         apply_inputs = [s.params, fp, s.neighbor_list, s.walls, self.kappa, s.stats, v]
         if warm > 0.0:
