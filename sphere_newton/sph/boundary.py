@@ -185,7 +185,22 @@ def shape_terms(
     gamma = float(0.0)
     grad = wp.vec3(0.0)
     q = c.wall_stretch * d / h + c.wall_shift
-    if q < 1.0:
+    if geo == GEO_BOX and not inverted:
+        # a solid box: its part of the kernel beyond the nearest corner's three face planes, exact at faces,
+        # edges and corners from the 3D table mirrored (the solid near the particle is {s_k y_k < -e_k}, e_k the
+        # distance outside face k; far faces lie beyond the support for a box wider than 2h)
+        beta = c.wall_stretch
+        sx = wp.where(p[0] >= 0.0, 1.0, -1.0)
+        sy = wp.where(p[1] >= 0.0, 1.0, -1.0)
+        sz = wp.where(p[2] >= 0.0, 1.0, -1.0)
+        qx = beta * (sx * p[0] - sc[0]) / h + c.wall_shift
+        qy = beta * (sy * p[1] - sc[1]) / h + c.wall_shift
+        qz = beta * (sz * p[2] - sc[2]) / h + c.wall_shift
+        if qx < 1.0 and qy < 1.0 and qz < 1.0:
+            f = wall_fraction(c.wall_table, -qx, -qy, -qz)
+            gamma = f[0]
+            grad = -wp.quat_rotate(rot, wp.vec3(sx * f[1], sy * f[2], sz * f[3]) * (beta / h))
+    elif q < 1.0:
         f = wall_fraction(c.wall_table, q, 1.0, 1.0)
         gamma = 1.0 - f[0]
         grad = -n * (f[1] * c.wall_stretch / h)
