@@ -3,34 +3,40 @@
 body that never moves); after settling, the vertical force the coupling gives it against Archimedes'
 ``rho_w g V_submerged``, split by the face class of each particle's nearest box point (bottom, sides, the
 bottom edges and corners) and by term (the pressure term ``-kappa rho0 grad gamma`` and the hydrostatic wall
-term), plus the tank floor's vertical force per unit area against ``rho_w g`` times the column above it.
+term), plus the container's vertical force on the fluid (its balance with the fluid's weight and the box's force
+is ``container_minus_weight_minus_box``). With ``--free`` the box (``--density``) is released from that start
+to ``SolverMuJoCo`` instead and its settled draft reported (docs/validation.md, Buoyancy).
 
-    python benchmarks/buoyancy_fixed.py --bottom 0.06 --top 0.12 --spacing 0.02 --settle 1.2 --average 0.3
+    python benchmarks/buoyancy_fixed.py --bottom 0.06 --top 0.12 --settle 2.0 --average 0.5
+    python benchmarks/buoyancy_fixed.py --bottom 0.08 --top 0.12 --free --density 500
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import warp as wp
 
 import newton
 
-from sphere_newton.coupling.stepper import SceneStepper
-from sphere_newton.scene.bodies import add_free_box, add_rigid_floor, make_rigid_solver
-from sphere_newton.scene.colliders import add_box_container
-from sphere_newton.scene.fluid import add_fluid_block
-from sphere_newton.sph.boundary import Colliders, collider_terms
-from sphere_newton.sph.config import SPHConfig
-from sphere_newton.sph.params import FluidParams, wall_support_accel
-from sphere_newton.sph.particles import FluidParticles, fluid_at
-from sphere_newton.sph.solver import SolverSPH
-from sphere_newton.validation.buoyancy import BOX_HALF_WIDTH, BOX_HEIGHT, TANK, TANK_HEIGHT
-from sphere_newton.validation.water_level import volume_level
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from sphere_newton.coupling.stepper import SceneStepper  # noqa: E402
+from sphere_newton.scene.bodies import add_free_box, add_rigid_floor, make_rigid_solver  # noqa: E402
+from sphere_newton.scene.colliders import add_box_container  # noqa: E402
+from sphere_newton.scene.fluid import add_fluid_block  # noqa: E402
+from sphere_newton.sph.boundary import Colliders, collider_terms  # noqa: E402
+from sphere_newton.sph.config import SPHConfig  # noqa: E402
+from sphere_newton.sph.params import FluidParams, wall_support_accel  # noqa: E402
+from sphere_newton.sph.particles import FluidParticles, fluid_at  # noqa: E402
+from sphere_newton.sph.solver import SolverSPH  # noqa: E402
+from sphere_newton.validation.buoyancy import BOX_HALF_WIDTH, BOX_HEIGHT, TANK, TANK_HEIGHT  # noqa: E402
+from sphere_newton.validation.water_level import volume_level  # noqa: E402
 
 # classes: 0 bottom face, 1 side faces, 2 edges/corners (diagonal normal), 3 top, per term (pressure, support)
 NCLS = 4
@@ -170,6 +176,24 @@ def run(bottom, top, spacing, settle, average, method="wcsph"):
     return res
 
 
+def release(bottom, top, spacing, density, settle, average, method="wcsph"):
+    """Release a box of ``density`` from the start of :func:`build`; its draft averaged over the last ``average`` s."""
+    model, fluid, stepper, body = build(bottom, top, spacing, method, box_density=density, free=True)
+    frames = int(round(settle / stepper.frame_dt))
+    keep = int(round(average / stepper.frame_dt))
+    start = time.perf_counter()
+    bottoms = []
+    for f in range(frames):
+        stepper.step()
+        if f >= frames - keep:
+            bottoms.append(float(stepper.state.body_q.numpy()[body][2]) - BOX_HEIGHT / 2)
+    b = float(np.mean(bottoms))
+    level = volume_level(fluid.fluid_count * spacing**3, TANK * TANK, b, (2 * BOX_HALF_WIDTH) ** 2, BOX_HEIGHT)
+    exact = BOX_HEIGHT * density / 1000.0
+    return {"density": density, "start_bottom": bottom, "bottom": b, "level": level, "draft": level - b,
+            "draft_exact": exact, "error": (level - b) / exact - 1.0, "wall_s": time.perf_counter() - start}
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--bottom", type=float, default=0.06)
@@ -178,8 +202,14 @@ def main():
     ap.add_argument("--settle", type=float, default=1.2)
     ap.add_argument("--average", type=float, default=0.3)
     ap.add_argument("--method", default="wcsph")
+    ap.add_argument("--free", action="store_true", help="release the box from this start instead of holding it")
+    ap.add_argument("--density", type=float, default=500.0, help="the released box's density [kg/m^3]")
     a = ap.parse_args()
-    print(json.dumps(run(a.bottom, a.top, a.spacing, a.settle, a.average, a.method), indent=1, default=float))
+    if a.free:
+        out = release(a.bottom, a.top, a.spacing, a.density, a.settle, a.average, a.method)
+    else:
+        out = run(a.bottom, a.top, a.spacing, a.settle, a.average, a.method)
+    print(json.dumps(out, indent=1, default=float))
 
 
 if __name__ == "__main__":

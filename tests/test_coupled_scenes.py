@@ -96,8 +96,8 @@ def test_buoyancy_short_light_box_floats_upright(method):
     r = run_box(500.0, spacing=0.02, duration=1.5, average=0.3, device=DEVICE, method=method)
     exact = BOX_HEIGHT * 0.5
     assert r["particles_lost"] == 0
-    # floats, neither on the floor nor on top of the water; issue 17's 3% is not met yet (the box rides 10-25%
-    # too deep at 4 particles tall, docs/validation.md, Buoyancy): this bounds what the coupling gives now
+    # floats, neither on the floor nor on top of the water; issue 17's 3% is not met yet (from the surface the box
+    # rides 2-24% too deep at 4-6 particles tall, docs/validation.md, Buoyancy): this bounds what it gives now
     assert 0.5 * exact < r["draft"] < 1.5 * exact, (r["draft"], exact)
     assert r["bottom"] > 0.02
     assert r["tilt_deg_max"] < 10.0

@@ -16,7 +16,9 @@ so a lattice resting on a wall is at rest density, and stretched about the first
 Walls also carry the hydrostatic part of the wall pressure, ``p_wall(y) = p_i + rho_i g . (y - x_i)``
 (Adami et al. 2012): the force ``-(rho0/rho_i) M_wall g`` with ``M_wall`` the wall's share of the gradient
 normalisation (:func:`wall_moment_table`), weighted by ``min(1, p_i / (rho_i |g| h))`` so it acts only where
-the fluid carries pressure. Other shapes are treated as their tangent plane at the nearest point.
+the fluid carries pressure. A solid box takes the kernel share beyond its nearest corner's three faces from the
+same 3D table with the arguments mirrored (exact at its faces, edges and corners); other shapes are treated as
+their tangent plane at the nearest point (the hydrostatic term is the tangent plane's for solid boxes too).
 """
 
 from __future__ import annotations
@@ -151,7 +153,8 @@ def box_container_terms(
 def shape_terms(
     c: Colliders, k: int, rot: wp.quat, p: wp.vec3, h: float, g: wp.vec3
 ) -> tuple[float, wp.vec3, float, wp.vec3, wp.vec3]:
-    """Wall terms of any other shape: its signed distance and normal, the wall as the tangent plane."""
+    """Wall terms of any other shape: its signed distance and normal; the wall as the tangent plane, or for a solid
+    box the exact share beyond its nearest corner."""
     geo = c.geo_type[k]
     sc = c.scale[k]
     src = c.source[k]
