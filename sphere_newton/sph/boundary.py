@@ -16,7 +16,9 @@ so a lattice resting on a wall is at rest density, and stretched about the first
 Walls also carry the hydrostatic part of the wall pressure, ``p_wall(y) = p_i + rho_i g . (y - x_i)``
 (Adami et al. 2012): the force ``-(rho0/rho_i) M_wall g`` with ``M_wall`` the wall's share of the gradient
 normalisation (:func:`wall_moment_table`), weighted by ``min(1, p_i / (rho_i |g| h))`` so it acts only where
-the fluid carries pressure. Other shapes are treated as their tangent plane at the nearest point.
+the fluid carries pressure. A solid box takes the kernel share beyond its nearest corner's three faces from the
+same 3D table with the arguments mirrored (exact at its faces, edges and corners); other shapes are treated as
+their tangent plane at the nearest point (the hydrostatic term is the tangent plane's for solid boxes too).
 """
 
 from __future__ import annotations
@@ -151,7 +153,8 @@ def box_container_terms(
 def shape_terms(
     c: Colliders, k: int, rot: wp.quat, p: wp.vec3, h: float, g: wp.vec3
 ) -> tuple[float, wp.vec3, float, wp.vec3, wp.vec3]:
-    """Wall terms of any other shape: its signed distance and normal, the wall as the tangent plane."""
+    """Wall terms of any other shape: its signed distance and normal; the wall as the tangent plane, or for a solid
+    box the exact share beyond its nearest corner."""
     geo = c.geo_type[k]
     sc = c.scale[k]
     src = c.source[k]
@@ -185,7 +188,22 @@ def shape_terms(
     gamma = float(0.0)
     grad = wp.vec3(0.0)
     q = c.wall_stretch * d / h + c.wall_shift
-    if q < 1.0:
+    if geo == GEO_BOX and not inverted:
+        # a solid box: its part of the kernel beyond the nearest corner's three face planes, exact at faces,
+        # edges and corners from the 3D table mirrored (the solid near the particle is {s_k y_k < -e_k}, e_k the
+        # distance outside face k; far faces lie beyond the support for a box wider than 2h)
+        beta = c.wall_stretch
+        sx = wp.where(p[0] >= 0.0, 1.0, -1.0)
+        sy = wp.where(p[1] >= 0.0, 1.0, -1.0)
+        sz = wp.where(p[2] >= 0.0, 1.0, -1.0)
+        qx = beta * (sx * p[0] - sc[0]) / h + c.wall_shift
+        qy = beta * (sy * p[1] - sc[1]) / h + c.wall_shift
+        qz = beta * (sz * p[2] - sc[2]) / h + c.wall_shift
+        if qx < 1.0 and qy < 1.0 and qz < 1.0:
+            f = wall_fraction(c.wall_table, -qx, -qy, -qz)
+            gamma = f[0]
+            grad = -wp.quat_rotate(rot, wp.vec3(sx * f[1], sy * f[2], sz * f[3]) * (beta / h))
+    elif q < 1.0:
         f = wall_fraction(c.wall_table, q, 1.0, 1.0)
         gamma = 1.0 - f[0]
         grad = -n * (f[1] * c.wall_stretch / h)
