@@ -176,99 +176,124 @@ def fluid_band(radius: wp.array[float], i: int, thickness: float) -> float:
     return thickness + radius[i]
 
 
-@wp.kernel
-def count_contacts(
-    grid: wp.uint64,
-    query_radius: float,
-    tris: wp.array[wp.vec3i],
-    thickness: float,
-    flags: wp.array[wp.int32],
-    rest_density: wp.array[float],
-    radius: wp.array[float],
-    particle_world: wp.array[wp.int32],
-    status: wp.array[wp.int32],
-    x_old: wp.array[wp.vec3],
-    x_ref: wp.array[wp.vec3],
-    x: wp.array[wp.vec3],
-    count: wp.array[float],
-    own_count: wp.array[float],
-    final: int,
-):
-    """First pass of a contact iteration: how many contacts each cloth vertex and each fluid particle
-    (``own_count``) take part in (with ``final``, a side pass: only the contacts whose particle is behind the
-    triangle's plane or within the side margin)."""
-    i = wp.tid()
-    own_count[i] = 0.0
-    if not is_fluid(flags, rest_density, i) or diverged(status):
-        return
+@wp.struct
+class ContactPass:
+    """What a resolve's passes read and write: the centroid grid, the triangles, the particles (fluid and
+    cloth share the model's arrays), the accumulators and the counters."""
+
+    grid: wp.uint64
+    query_radius: float
+    tris: wp.array[wp.vec3i]
+    centroids: wp.array[wp.vec3]
+    """The triangle centroids the grid holds (where the resolve started)."""
+    cloth_ids: wp.array[wp.int32]
+    thickness: float
+    flags: wp.array[wp.int32]
+    rest_density: wp.array[float]
+    radius: wp.array[float]
+    world: wp.array[wp.int32]
+    fluid_inv_mass: wp.array[float]
+    cloth_inv_mass: wp.array[float]
+    status: wp.array[wp.int32]
+    substep_dt: wp.array[wp.float32]
+    x_old: wp.array[wp.vec3]
+    x_ref: wp.array[wp.vec3]
+    x: wp.array[wp.vec3]
+    v: wp.array[wp.vec3]
+    count: wp.array[float]
+    own_count: wp.array[float]
+    delta: wp.array[wp.vec3]
+    contacts: wp.array[wp.int32]
+    crossings: wp.array[wp.int32]
+    bounds: wp.array[wp.vec3]
+    """Lower and upper corner of the centroids in the grid, widened by two query radii: a particle outside
+    finds no triangle in the grid's query (``cull``)."""
+    cull: int
+    dt: float
+
+
+@wp.func
+def far_from_cloth(a: ContactPass, xn: wp.vec3) -> bool:
+    """No centroid of the grid lies in the cells a query at ``xn`` visits (``a.cull`` on)."""
+    if a.cull == 0:
+        return False
+    lo = a.bounds[0]
+    hi = a.bounds[1]
+    return xn[0] < lo[0] or xn[1] < lo[1] or xn[2] < lo[2] or xn[0] > hi[0] or xn[1] > hi[1] or xn[2] > hi[2]
+
+
+@wp.func
+def near(a: ContactPass, t: int, xn: wp.vec3) -> bool:
+    """Triangle ``t``'s centroid lies within the query radius of ``xn`` (a grid query visits whole cells, a
+    cube two to three radii wide: the triangles in its corners are too far for a contact)."""
+    d = a.centroids[t] - xn
+    return wp.dot(d, d) <= a.query_radius * a.query_radius
+
+
+@wp.func
+def count_particle(a: ContactPass, i: int, final: int) -> float:
+    """How many contacts fluid particle ``i`` takes part in (each also counted at the triangle's three
+    vertices); with ``final``, a side pass: only those whose particle is behind the triangle's plane or within
+    the side margin."""
+    a.own_count[i] = 0.0
+    if not is_fluid(a.flags, a.rest_density, i) or diverged(a.status):
+        return 0.0
+    xo = a.x_old[i]
+    xn = a.x[i]
+    if far_from_cloth(a, xn):
+        return 0.0
     own = float(0.0)
-    xo = x_old[i]
-    xn = x[i]
-    band = fluid_band(radius, i, thickness)
-    query = wp.hash_grid_query(grid, xn, query_radius)
+    band = fluid_band(a.radius, i, a.thickness)
+    x = a.x
+    x_ref = a.x_ref
+    query = wp.hash_grid_query(a.grid, xn, a.query_radius)
     t = int(0)
     while wp.hash_grid_query_next(query, t):
-        f = tris[t]
-        if particle_world[f[0]] != particle_world[i]:
+        if not near(a, t, xn):
+            continue
+        f = a.tris[t]
+        if a.world[f[0]] != a.world[i]:
             continue
         hit, C, ns, bc = swept_contact(xo, xn, x[f[0]], x[f[1]], x[f[2]], x_ref[f[0]], x_ref[f[1]], x_ref[f[2]], band)
         if hit and (final == 0 or C + band < SIDE_MARGIN * band):
             own += 1.0
-            wp.atomic_add(count, f[0], 1.0)
-            wp.atomic_add(count, f[1], 1.0)
-            wp.atomic_add(count, f[2], 1.0)
-    own_count[i] = own
+            wp.atomic_add(a.count, f[0], 1.0)
+            wp.atomic_add(a.count, f[1], 1.0)
+            wp.atomic_add(a.count, f[2], 1.0)
+    a.own_count[i] = own
+    return own
 
 
-@wp.kernel
-def solve_contacts(
-    grid: wp.uint64,
-    query_radius: float,
-    tris: wp.array[wp.vec3i],
-    thickness: float,
-    flags: wp.array[wp.int32],
-    rest_density: wp.array[float],
-    radius: wp.array[float],
-    particle_world: wp.array[wp.int32],
-    fluid_inv_mass: wp.array[float],
-    cloth_inv_mass: wp.array[float],
-    count: wp.array[float],
-    own_count: wp.array[float],
-    status: wp.array[wp.int32],
-    substep_dt: wp.array[wp.float32],
-    x_old: wp.array[wp.vec3],
-    x_ref: wp.array[wp.vec3],
-    x: wp.array[wp.vec3],
-    v: wp.array[wp.vec3],
-    cloth_delta: wp.array[wp.vec3],
-    contacts: wp.array[wp.int32],
-    final: int,
-    dt: float,
-):
-    """Second pass: project this particle's contacts (Jacobi; vertex corrections gathered in ``cloth_delta``).
+@wp.func
+def solve_particle(a: ContactPass, i: int, final: int):
+    """Project fluid particle ``i``'s contacts (Jacobi; vertex corrections gathered in ``a.delta``).
 
     With ``final`` (a side pass) only contacts whose particle is behind the triangle's plane or less than
     ``SIDE_MARGIN`` of its contact distance in front are projected, to that margin (not to the full contact
     distance), each divided by the largest count of such contacts at its particle or vertices
-    (``count_contacts`` with ``final``), so a light vertex shared by several of them is not moved by the sum
+    (:func:`count_particle` with ``final``), so a light vertex shared by several of them is not moved by the sum
     of their corrections; momentum stays exact."""
-    i = wp.tid()
-    if not is_fluid(flags, rest_density, i) or diverged(status):
+    if not is_fluid(a.flags, a.rest_density, i) or diverged(a.status):
         return
-    xo = x_old[i]
-    xn = x[i]
-    band = fluid_band(radius, i, thickness)
-    wp_ = fluid_inv_mass[i]
-    own = own_count[i]  # this particle's contacts, counted by count_contacts on the same positions
+    own = a.own_count[i]  # this particle's contacts, counted by count_particle on the same positions
     if own == 0.0:
         return
-    wp.atomic_add(contacts, 0, 1)
+    xo = a.x_old[i]
+    xn = a.x[i]
+    band = fluid_band(a.radius, i, a.thickness)
+    wp_ = a.fluid_inv_mass[i]
+    x = a.x
+    x_ref = a.x_ref
+    count = a.count
+    wp.atomic_add(a.contacts, 0, 1)
     dxp = wp.vec3(0.0)
-    query = wp.hash_grid_query(grid, xn, query_radius)
+    query = wp.hash_grid_query(a.grid, xn, a.query_radius)
     t = int(0)
     while wp.hash_grid_query_next(query, t):
-        f = tris[t]
-        if particle_world[f[0]] != particle_world[i]:
+        if not near(a, t, xn):
+            continue
+        f = a.tris[t]
+        if a.world[f[0]] != a.world[i]:
             continue
         hit, C, ns, bc = swept_contact(xo, xn, x[f[0]], x[f[1]], x[f[2]], x_ref[f[0]], x_ref[f[1]], x_ref[f[2]], band)
         if not hit:
@@ -277,75 +302,120 @@ def solve_contacts(
             if C + band >= SIDE_MARGIN * band:
                 continue
             C = C + band - SIDE_MARGIN * band
-        w0 = cloth_inv_mass[f[0]]
-        w1 = cloth_inv_mass[f[1]]
-        w2 = cloth_inv_mass[f[2]]
+        w0 = a.cloth_inv_mass[f[0]]
+        w1 = a.cloth_inv_mass[f[1]]
+        w2 = a.cloth_inv_mass[f[2]]
         denom = wp_ + w0 * bc[0] * bc[0] + w1 * bc[1] * bc[1] + w2 * bc[2] * bc[2]
         if denom <= 0.0:
             continue
         share = wp.max(wp.max(own, count[f[0]]), wp.max(count[f[1]], count[f[2]]))
         lam = -C / denom / share
         dxp += ns * (wp_ * lam)
-        wp.atomic_add(cloth_delta, f[0], ns * (-w0 * bc[0] * lam))
-        wp.atomic_add(cloth_delta, f[1], ns * (-w1 * bc[1] * lam))
-        wp.atomic_add(cloth_delta, f[2], ns * (-w2 * bc[2] * lam))
-    x[i] = xn + dxp
-    v[i] = v[i] + dxp / step_dt(substep_dt, dt)
+        wp.atomic_add(a.delta, f[0], ns * (-w0 * bc[0] * lam))
+        wp.atomic_add(a.delta, f[1], ns * (-w1 * bc[1] * lam))
+        wp.atomic_add(a.delta, f[2], ns * (-w2 * bc[2] * lam))
+    a.x[i] = xn + dxp
+    a.v[i] = a.v[i] + dxp / step_dt(a.substep_dt, a.dt)
 
 
-@wp.kernel
-def apply_cloth_delta(
-    ids: wp.array[wp.int32],
-    substep_dt: wp.array[wp.float32],
-    cloth_delta: wp.array[wp.vec3],
-    count: wp.array[float],
-    dt: float,
-    x: wp.array[wp.vec3],
-    v: wp.array[wp.vec3],
-):
-    i = ids[wp.tid()]
-    d = cloth_delta[i]
-    x[i] = x[i] + d
-    v[i] = v[i] + d / step_dt(substep_dt, dt)
-    cloth_delta[i] = wp.vec3(0.0)
-    count[i] = 0.0
+@wp.func
+def apply_vertex(a: ContactPass, i: int):
+    """Move cloth vertex ``i`` by its gathered correction (velocity too) and clear its accumulators."""
+    d = a.delta[i]
+    a.x[i] = a.x[i] + d
+    a.v[i] = a.v[i] + d / step_dt(a.substep_dt, a.dt)
+    a.delta[i] = wp.vec3(0.0)
+    a.count[i] = 0.0
 
 
-@wp.kernel
-def count_crossings(
-    grid: wp.uint64,
-    query_radius: float,
-    tris: wp.array[wp.vec3i],
-    flags: wp.array[wp.int32],
-    rest_density: wp.array[float],
-    particle_world: wp.array[wp.int32],
-    status: wp.array[wp.int32],
-    x_old: wp.array[wp.vec3],
-    x_ref: wp.array[wp.vec3],
-    x: wp.array[wp.vec3],
-    crossings: wp.array[wp.int32],
-):
-    """Diagnostic, after the correction: continuous point-triangle test of each fluid particle against each
+@wp.func
+def crossing_particle(a: ContactPass, i: int):
+    """Diagnostic, after the correction: continuous point-triangle test of fluid particle ``i`` against each
     nearby triangle, both moving linearly from the start of the substep (particle ``x_old``, cloth ``x_ref``
     as it was before its last step) to now. A crossing is a sign change of the signed volume whose root
     (found by bisection) lies inside the triangle."""
-    i = wp.tid()
-    if not is_fluid(flags, rest_density, i) or diverged(status):
+    if not is_fluid(a.flags, a.rest_density, i) or diverged(a.status):
         return
-    xo = x_old[i]
-    xn = x[i]
-    query = wp.hash_grid_query(grid, xn, query_radius)
+    xo = a.x_old[i]
+    xn = a.x[i]
+    if far_from_cloth(a, xn):
+        return
+    x = a.x
+    x_ref = a.x_ref
+    query = wp.hash_grid_query(a.grid, xn, a.query_radius)
     t = int(0)
     while wp.hash_grid_query_next(query, t):
-        f = tris[t]
-        if particle_world[f[0]] != particle_world[i]:
+        if not near(a, t, xn):
+            continue
+        f = a.tris[t]
+        if a.world[f[0]] != a.world[i]:
             continue
         cross = crossing_point(xo, xn, x_ref[f[0]], x_ref[f[1]], x_ref[f[2]], x[f[0]], x[f[1]], x[f[2]])
         if cross[3] > 0.0 and inside(wp.vec3(cross[0], cross[1], cross[2])):
-            wp.atomic_add(crossings, 0, 1)
-            crossings[1] = i
-            crossings[2] = t
+            wp.atomic_add(a.crossings, 0, 1)
+            a.crossings[1] = i
+            a.crossings[2] = t
             return
+
+
+@wp.kernel
+def count_contacts(a: ContactPass, final: int):
+    """First pass of a contact iteration (:func:`count_particle`), one thread per particle."""
+    count_particle(a, wp.tid(), final)
+
+
+@wp.kernel
+def solve_contacts(a: ContactPass, final: int):
+    """Second pass (:func:`solve_particle`), one thread per particle."""
+    solve_particle(a, wp.tid(), final)
+
+
+@wp.kernel
+def apply_cloth_delta(a: ContactPass):
+    apply_vertex(a, a.cloth_ids[wp.tid()])
+
+
+@wp.kernel
+def count_crossings(a: ContactPass):
+    crossing_particle(a, wp.tid())
+
+
+@wp.kernel
+def centroid_bounds(tris: wp.array[wp.vec3i], count: int, centroids: wp.array[wp.vec3], margin: float,
+                    bounds: wp.array[wp.vec3]):
+    """One thread: the corners of the centroids' box, widened by ``margin``."""
+    lo = wp.vec3(1.0e30)
+    hi = wp.vec3(-1.0e30)
+    for t in range(count):
+        c = centroids[t]
+        lo = wp.min(lo, c)
+        hi = wp.max(hi, c)
+    bounds[0] = lo - wp.vec3(margin)
+    bounds[1] = hi + wp.vec3(margin)
+
+
+@wp.kernel
+def resolve_serial(a: ContactPass, n: int, n_cloth: int, iterations: int, side_passes: int, crossings: int):
+    """A whole resolve in one thread (the CPU, where a kernel's threads run one after the other anyway: the
+    same passes in the same order as one launch per pass): contact iterations, side passes, the crossing count.
+    Once a pass finds no contact at all nothing moves, so the later passes (which would find none either) are
+    skipped."""
+    for k in range(iterations + side_passes):
+        final = int(0)
+        if k >= iterations:
+            final = 1
+        found = float(0.0)
+        for i in range(n):
+            found += count_particle(a, i, final)
+        if found == 0.0:
+            break
+        for i in range(n):
+            solve_particle(a, i, final)
+        for j in range(n_cloth):
+            apply_vertex(a, a.cloth_ids[j])
+    if crossings != 0:
+        for i in range(n):
+            crossing_particle(a, i)
 
 
 class FluidClothCoupling:
@@ -394,6 +464,11 @@ class FluidClothCoupling:
         self.centroids = wp.zeros(max(self.tri_count, 1), dtype=wp.vec3, device=device)
         self.crossings_path = wp.zeros(3, dtype=wp.int32, device=device)  # count, last particle, its triangle
         self.contacts = wp.zeros(1, dtype=wp.int32, device=device)
+        self.bounds = wp.zeros(2, dtype=wp.vec3, device=device)
+        self.serial = device.is_cpu
+        """One launch per resolve, every pass in one thread, particles far from the cloth's box skipped without
+        a grid query, the passes after one that found no contact skipped (the CPU): the same results as a
+        launch per pass."""
         # query radius: the largest triangle circumradius (with 50% stretch), the contact band, and one fluid
         # spacing (no particle moves farther in a CFL-limited substep)
         x = model.particle_q.numpy()
@@ -406,7 +481,10 @@ class FluidClothCoupling:
         rest = model.sph.rest_density.numpy()
         r_fluid = float(model.particle_radius.numpy()[rest > 0.0].max())
         self.query_radius = 1.5 * r_tri + cloth.config.thickness + r_fluid + fluid.spacing
-        self.grid = wp.HashGrid(64, 64, 64, device=device)
+        # a hash grid of the triangle centroids: a few cells per triangle is enough (on the CPU a build clears
+        # every cell, 64^3 of them cost about 0.4 ms a build, more than the rest of a resolve at 300 triangles)
+        dim = int(np.clip(np.ceil((8.0 * max(self.tri_count, 1)) ** (1.0 / 3.0)), 8, 64))
+        self.grid = wp.HashGrid(dim, dim, dim, device=device)
         self.grid.reserve(max(self.tri_count, 1))
 
     @property
@@ -421,9 +499,14 @@ class FluidClothCoupling:
         return int(self.contacts.numpy()[0])
 
     def _build_grid(self, x: wp.array) -> None:
+        device = self.model.device
         wp.launch(triangle_centroids, dim=self.tri_count, inputs=[self.cloth.triangles, x, self.centroids],
-                  device=self.model.device)
+                  device=device)
         self.grid.build(self.centroids, self.query_radius)
+        if self.serial:
+            # a query visits the cells within a query radius of its point, cells one query radius wide
+            wp.launch(centroid_bounds, dim=1, inputs=[self.cloth.triangles, self.tri_count, self.centroids,
+                                                      2.0 * self.query_radius, self.bounds], device=device)
 
     def before_advance(self, solver, view, body_q: wp.array) -> None:
         if self.tri_count:
@@ -443,30 +526,45 @@ class FluidClothCoupling:
         n = model.particle_count
         cloth = self.cloth
         solver = self.fluid
-        th = cloth.config.thickness
         self._build_grid(x)
-        common = [self.grid.id, self.query_radius, cloth.triangles, th, flags, rest_density, model.particle_radius,
-                  world]
+        a = ContactPass()
+        a.grid = self.grid.id
+        a.query_radius = self.query_radius
+        a.tris = cloth.triangles
+        a.centroids = self.centroids
+        a.cloth_ids = cloth.cloth_particles
+        a.thickness = cloth.config.thickness
+        a.flags = flags
+        a.rest_density = rest_density
+        a.radius = model.particle_radius
+        a.world = world
+        a.fluid_inv_mass = model.particle_inv_mass
+        a.cloth_inv_mass = cloth.inv_mass
+        a.status = solver.status
+        a.substep_dt = solver.substep_dt
+        a.x_old = self.x_old
+        a.x_ref = self.x_before_cloth
+        a.x = x
+        a.v = v
+        a.count = self.count
+        a.own_count = self.own_count
+        a.delta = self.delta
+        a.contacts = self.contacts
+        a.crossings = self.crossings_path
+        a.bounds = self.bounds
+        a.cull = 1 if self.serial else 0
+        a.dt = float(dt)
+        if self.serial:
+            wp.launch(resolve_serial, dim=1, inputs=[a, n, cloth.cloth_count, self.iterations, self.side_passes,
+                                                     int(self.count_crossings)], device=device)
+            return
         for k in range(self.iterations + self.side_passes):
             final = 1 if k >= self.iterations else 0
-            wp.launch(count_contacts, dim=n,
-                      inputs=[*common, solver.status, self.x_old, self.x_before_cloth, x, self.count, self.own_count,
-                              final],
-                      device=device)
-            wp.launch(solve_contacts, dim=n,
-                      inputs=[*common, model.particle_inv_mass, cloth.inv_mass, self.count, self.own_count,
-                              solver.status,
-                              solver.substep_dt, self.x_old, self.x_before_cloth, x, v, self.delta, self.contacts,
-                              final, dt],
-                      device=device)
-            wp.launch(apply_cloth_delta, dim=cloth.cloth_count,
-                      inputs=[cloth.cloth_particles, solver.substep_dt, self.delta, self.count, dt, x, v],
-                      device=device)
+            wp.launch(count_contacts, dim=n, inputs=[a, final], device=device)
+            wp.launch(solve_contacts, dim=n, inputs=[a, final], device=device)
+            wp.launch(apply_cloth_delta, dim=cloth.cloth_count, inputs=[a], device=device)
         if self.count_crossings:
-            wp.launch(count_crossings, dim=n,
-                      inputs=[self.grid.id, self.query_radius, cloth.triangles, flags, rest_density, world,
-                              solver.status, self.x_old, self.x_before_cloth, x, self.crossings_path],
-                      device=device)
+            wp.launch(count_crossings, dim=n, inputs=[a], device=device)
 
     def before_cloth(self, state: newton.State) -> None:
         """Call before the cloth steps: remembers where the cloth starts."""
