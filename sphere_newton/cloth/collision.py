@@ -97,23 +97,12 @@ def same_world(shape_world: int, particle_world: int) -> bool:
     return shape_world < 0 or shape_world == particle_world
 
 
-@wp.kernel
-def vertex_contacts(
-    ids: wp.array[wp.int32],
-    inv_mass: wp.array[float],
-    particle_world: wp.array[wp.int32],
-    c: ClothColliders,
-    body_q: wp.array[wp.transform],
-    thickness: float,
-    x: wp.array[wp.vec3],
-    dx: wp.array[wp.vec3],
-    push: wp.array[float],
-    done: wp.array[wp.int32],
-):
-    """Project each dynamic cloth vertex (at ``x + dx``) ``thickness`` outside every shape of its world (a
-    no-op once the substep's sweeps have converged, ``done[0]``)."""
-    i = ids[wp.tid()]
-    if inv_mass[i] == 0.0 or done[0] != 0:
+@wp.func
+def vertex_contact(i: int, inv_mass: wp.array[float], particle_world: wp.array[wp.int32], c: ClothColliders,
+                   body_q: wp.array[wp.transform], thickness: float, x: wp.array[wp.vec3], dx: wp.array[wp.vec3],
+                   push: wp.array[float]):
+    """Project dynamic cloth vertex ``i`` (at ``x + dx``) ``thickness`` outside every shape of its world."""
+    if inv_mass[i] == 0.0:
         return
     d0 = dx[i]
     xi = x[i] + d0
@@ -131,20 +120,31 @@ def vertex_contacts(
 
 
 @wp.kernel
-def contact_friction(
+def vertex_contacts(
     ids: wp.array[wp.int32],
     inv_mass: wp.array[float],
     particle_world: wp.array[wp.int32],
     c: ClothColliders,
     body_q: wp.array[wp.transform],
     thickness: float,
-    friction: float,
     x: wp.array[wp.vec3],
-    push: wp.array[float],
     dx: wp.array[wp.vec3],
+    push: wp.array[float],
+    done: wp.array[wp.int32],
 ):
-    """Coulomb friction: cancel the substep's tangential slip up to ``friction`` x the normal push."""
-    i = ids[wp.tid()]
+    """Project each dynamic cloth vertex (at ``x + dx``) ``thickness`` outside every shape of its world (a
+    no-op once the substep's sweeps have converged, ``done[0]``)."""
+    if done[0] != 0:
+        return
+    vertex_contact(ids[wp.tid()], inv_mass, particle_world, c, body_q, thickness, x, dx, push)
+
+
+@wp.func
+def vertex_friction(i: int, inv_mass: wp.array[float], particle_world: wp.array[wp.int32], c: ClothColliders,
+                    body_q: wp.array[wp.transform], thickness: float, friction: float, x: wp.array[wp.vec3],
+                    push: wp.array[float], dx: wp.array[wp.vec3]):
+    """Coulomb friction of cloth vertex ``i``: cancel the substep's tangential slip up to ``friction`` x the
+    normal push."""
     depth = push[i]
     if inv_mass[i] == 0.0 or depth <= 0.0:
         return
@@ -171,26 +171,28 @@ def contact_friction(
 
 
 @wp.kernel
-def triangle_contacts(
-    tris: wp.array[wp.vec3i],
+def contact_friction(
+    ids: wp.array[wp.int32],
     inv_mass: wp.array[float],
     particle_world: wp.array[wp.int32],
     c: ClothColliders,
     body_q: wp.array[wp.transform],
     thickness: float,
-    fw_iterations: int,
+    friction: float,
     x: wp.array[wp.vec3],
+    push: wp.array[float],
     dx: wp.array[wp.vec3],
-    delta: wp.array[wp.vec3],
-    count: wp.array[float],
-    done: wp.array[wp.int32],
 ):
-    """Find each triangle's deepest point in every sphere, box or capsule (Frank-Wolfe over barycentric
-    coordinates); if it is closer than ``thickness``, accumulate the vertex corrections (a no-op once the
-    substep's sweeps have converged)."""
-    if done[0] != 0:
-        return
-    t = tris[wp.tid()]
+    """Coulomb friction (:func:`vertex_friction`), one thread per cloth vertex."""
+    vertex_friction(ids[wp.tid()], inv_mass, particle_world, c, body_q, thickness, friction, x, push, dx)
+
+
+@wp.func
+def triangle_contact(t: wp.vec3i, inv_mass: wp.array[float], particle_world: wp.array[wp.int32], c: ClothColliders,
+                     body_q: wp.array[wp.transform], thickness: float, fw_iterations: int, x: wp.array[wp.vec3],
+                     dx: wp.array[wp.vec3], delta: wp.array[wp.vec3], count: wp.array[float]):
+    """Find triangle ``t``'s deepest point in every sphere, box or capsule (Frank-Wolfe over barycentric
+    coordinates); if it is closer than ``thickness``, accumulate the vertex corrections."""
     i0 = t[0]
     i1 = t[1]
     i2 = t[2]
@@ -233,6 +235,29 @@ def triangle_contacts(
                 wp.atomic_add(count, i0, 1.0)
                 wp.atomic_add(count, i1, 1.0)
                 wp.atomic_add(count, i2, 1.0)
+
+
+@wp.kernel
+def triangle_contacts(
+    tris: wp.array[wp.vec3i],
+    inv_mass: wp.array[float],
+    particle_world: wp.array[wp.int32],
+    c: ClothColliders,
+    body_q: wp.array[wp.transform],
+    thickness: float,
+    fw_iterations: int,
+    x: wp.array[wp.vec3],
+    dx: wp.array[wp.vec3],
+    delta: wp.array[wp.vec3],
+    count: wp.array[float],
+    done: wp.array[wp.int32],
+):
+    """Triangle contacts (:func:`triangle_contact`), one thread per triangle (a no-op once the substep's sweeps
+    have converged)."""
+    if done[0] != 0:
+        return
+    triangle_contact(tris[wp.tid()], inv_mass, particle_world, c, body_q, thickness, fw_iterations, x, dx, delta,
+                     count)
 
 
 @wp.func
@@ -329,15 +354,19 @@ def self_contacts(
         wp.atomic_add(count, i2, 1.0)
 
 
-@wp.kernel
-def apply_averaged(ids: wp.array[wp.int32], delta: wp.array[wp.vec3], count: wp.array[float], dx: wp.array[wp.vec3]):
-    """Apply the accumulated contact corrections, averaged per vertex, and clear the accumulators."""
-    i = ids[wp.tid()]
+@wp.func
+def apply_average(i: int, delta: wp.array[wp.vec3], count: wp.array[float], dx: wp.array[wp.vec3]):
     n = count[i]
     if n > 0.0:
         dx[i] = dx[i] + delta[i] / n
     delta[i] = wp.vec3(0.0)
     count[i] = 0.0
+
+
+@wp.kernel
+def apply_averaged(ids: wp.array[wp.int32], delta: wp.array[wp.vec3], count: wp.array[float], dx: wp.array[wp.vec3]):
+    """Apply the accumulated contact corrections, averaged per vertex, and clear the accumulators."""
+    apply_average(ids[wp.tid()], delta, count, dx)
 
 
 def build_cloth_colliders(model: newton.Model, mesh_search: float = 0.05) -> ClothColliders:

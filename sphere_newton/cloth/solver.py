@@ -20,12 +20,17 @@ from newton.solvers import SolverBase
 from newton.solvers.experimental.coupled import CouplingInterface
 
 from .collision import (
+    ClothColliders,
+    apply_average,
     apply_averaged,
     build_cloth_colliders,
     contact_friction,
     self_contacts,
+    triangle_contact,
     triangle_contacts,
+    vertex_contact,
     vertex_contacts,
+    vertex_friction,
 )
 from .config import ClothConfig
 
@@ -44,6 +49,21 @@ def copy_particles(ids: wp.array[wp.int32], q_in: wp.array[wp.vec3], qd_in: wp.a
     qd_out[i] = qd_in[i]
 
 
+@wp.func
+def predict_displacement(i: int, inv_mass: wp.array[float], particle_world: wp.array[wp.int32],
+                         gravity: wp.array[wp.vec3], use_gravity: int, velocity_scale: float, dt: float,
+                         v: wp.array[wp.vec3], dx: wp.array[wp.vec3], push: wp.array[float]):
+    """Particle ``i``'s predicted displacement: damped velocity plus gravity (zero for fixed particles)."""
+    push[i] = 0.0
+    if inv_mass[i] == 0.0:
+        dx[i] = wp.vec3(0.0)
+        return
+    vi = v[i] * velocity_scale  # damp before gravity, so damping does not weaken gravity at rest
+    if use_gravity != 0:
+        vi = vi + gravity[wp.max(particle_world[i], 0)] * dt
+    dx[i] = vi * dt
+
+
 @wp.kernel
 def predict_displacements(
     ids: wp.array[wp.int32],
@@ -57,16 +77,9 @@ def predict_displacements(
     dx: wp.array[wp.vec3],
     push: wp.array[float],
 ):
-    """The substep's predicted displacement: damped velocity plus gravity (zero for fixed particles)."""
-    i = ids[wp.tid()]
-    push[i] = 0.0
-    if inv_mass[i] == 0.0:
-        dx[i] = wp.vec3(0.0)
-        return
-    vi = v[i] * velocity_scale  # damp before gravity, so damping does not weaken gravity at rest
-    if use_gravity != 0:
-        vi = vi + gravity[wp.max(particle_world[i], 0)] * dt
-    dx[i] = vi * dt
+    """The substep's predicted displacement (:func:`predict_displacement`), one thread per cloth particle."""
+    predict_displacement(ids[wp.tid()], inv_mass, particle_world, gravity, use_gravity, velocity_scale, dt, v, dx,
+                         push)
 
 
 @wp.kernel
@@ -254,13 +267,9 @@ def begin_solve(cons: Constraints, residual: wp.array[float], done: wp.array[wp.
         stats[2] = stats[2] + 1
 
 
-@wp.kernel
-def constraint_residual(cons: Constraints, inv_dt2: float, x: wp.array[wp.vec3], dx: wp.array[wp.vec3],
-                        done: wp.array[wp.int32], residual: wp.array[float]):
-    """Largest dimensionless XPBD error ``|C + alpha~ lambda|`` (a distance's divided by its rest length)."""
-    if done[0] != 0:
-        return
-    c = wp.tid()
+@wp.func
+def residual_of(cons: Constraints, c: int, inv_dt2: float, x: wp.array[wp.vec3], dx: wp.array[wp.vec3],
+                residual: wp.array[float]):
     valid, C, g0, g1, g2, g3 = evaluate(cons, c, x, dx)
     if not valid:
         return
@@ -271,10 +280,17 @@ def constraint_residual(cons: Constraints, inv_dt2: float, x: wp.array[wp.vec3],
 
 
 @wp.kernel
-def check_converged(tolerance: float, chunk: int, residual: wp.array[float], done: wp.array[wp.int32],
+def constraint_residual(cons: Constraints, inv_dt2: float, x: wp.array[wp.vec3], dx: wp.array[wp.vec3],
+                        done: wp.array[wp.int32], residual: wp.array[float]):
+    """Largest dimensionless XPBD error ``|C + alpha~ lambda|`` (a distance's divided by its rest length)."""
+    if done[0] != 0:
+        return
+    residual_of(cons, wp.tid(), inv_dt2, x, dx, residual)
+
+
+@wp.func
+def converged_after(tolerance: float, chunk: int, residual: wp.array[float], done: wp.array[wp.int32],
                     stats: wp.array[wp.int32], last_residual: wp.array[float]):
-    """After ``chunk`` sweeps: count them (``stats[0]``), and stop the substep's sweeps once the residual is
-    at most ``tolerance`` (``stats[1]`` counts converged substeps)."""
     if done[0] != 0:
         return
     stats[0] = stats[0] + chunk
@@ -283,6 +299,104 @@ def check_converged(tolerance: float, chunk: int, residual: wp.array[float], don
         done[0] = 1
         stats[1] = stats[1] + 1
     residual[0] = 0.0
+
+
+@wp.kernel
+def check_converged(tolerance: float, chunk: int, residual: wp.array[float], done: wp.array[wp.int32],
+                    stats: wp.array[wp.int32], last_residual: wp.array[float]):
+    """After ``chunk`` sweeps: count them (``stats[0]``), and stop the substep's sweeps once the residual is
+    at most ``tolerance`` (``stats[1]`` counts converged substeps)."""
+    converged_after(tolerance, chunk, residual, done, stats, last_residual)
+
+
+@wp.struct
+class SubstepArgs:
+    """What one cloth substep reads and writes (:func:`substep_serial`)."""
+
+    ids: wp.array[wp.int32]
+    inv_mass: wp.array[float]
+    particle_world: wp.array[wp.int32]
+    gravity: wp.array[wp.vec3]
+    use_gravity: int
+    velocity_scale: float
+    h: float
+    inv_h: float
+    inv_dt2: float
+    x: wp.array[wp.vec3]
+    v: wp.array[wp.vec3]
+    dx: wp.array[wp.vec3]
+    push: wp.array[float]
+    delta: wp.array[wp.vec3]
+    count: wp.array[float]
+    attach_count: int
+    attach_particle: wp.array[wp.int32]
+    attach_body: wp.array[wp.int32]
+    attach_point: wp.array[wp.vec3]
+    body_q: wp.array[wp.transform]
+    colliders: ClothColliders
+    thickness: float
+    friction: float
+    triangles: wp.array[wp.vec3i]
+    triangle_count: int
+    """Triangles whose contacts are solved (0: none)."""
+    fw_iterations: int
+    iterations: int
+    tolerance: float
+    """Residual to stop at (0: no checks)."""
+    check_every: int
+    residual: wp.array[float]
+    done: wp.array[wp.int32]
+    stats: wp.array[wp.int32]
+    last_residual: wp.array[float]
+
+
+@wp.kernel
+def substep_serial(cons: Constraints, n: int, a: SubstepArgs):
+    """A whole substep in one thread (the CPU, where a kernel's threads run one after the other anyway: the
+    same order as the launches of :meth:`SolverClothXPBD.step`, so the same results): predict, attachments,
+    ``iterations`` x (sweep, vertex and triangle contacts, their average, the residual check), friction, finish."""
+    nc = a.ids.shape[0]
+    for k in range(nc):
+        predict_displacement(a.ids[k], a.inv_mass, a.particle_world, a.gravity, a.use_gravity, a.velocity_scale, a.h,
+                             a.v, a.dx, a.push)
+    for k in range(a.attach_count):
+        i = a.attach_particle[k]
+        a.dx[i] = wp.transform_point(a.body_q[a.attach_body[k]], a.attach_point[k]) - a.x[i]
+    for k in range(wp.max(n, 1)):
+        cons.lam[k] = 0.0
+    a.done[0] = 0
+    a.residual[0] = 0.0
+    a.stats[2] = a.stats[2] + 1
+    col = a.colliders
+    last_check = int(0)
+    for it in range(a.iterations):
+        if a.done[0] == 0:
+            for k in range(n):
+                project(cons, k, a.inv_dt2, a.inv_mass, a.x, a.dx)
+            if col.count > 0:
+                for k in range(nc):
+                    vertex_contact(a.ids[k], a.inv_mass, a.particle_world, col, a.body_q, a.thickness, a.x, a.dx, a.push)
+            for t in range(a.triangle_count):
+                triangle_contact(a.triangles[t], a.inv_mass, a.particle_world, col, a.body_q, a.thickness,
+                                 a.fw_iterations, a.x, a.dx, a.delta, a.count)
+        if a.triangle_count > 0:
+            for k in range(nc):
+                apply_average(a.ids[k], a.delta, a.count, a.dx)
+        if a.tolerance > 0.0 and n > 0 and ((it + 1) % a.check_every == 0 or it + 1 == a.iterations):
+            if a.done[0] == 0:
+                for k in range(n):
+                    residual_of(cons, k, a.inv_dt2, a.x, a.dx, a.residual)
+            converged_after(a.tolerance, it + 1 - last_check, a.residual, a.done, a.stats, a.last_residual)
+            last_check = it + 1
+    if col.count > 0 and a.friction > 0.0:
+        for k in range(nc):
+            vertex_friction(a.ids[k], a.inv_mass, a.particle_world, col, a.body_q, a.thickness, a.friction, a.x,
+                            a.push, a.dx)
+    for k in range(nc):
+        i = a.ids[k]
+        d = a.dx[i]
+        a.v[i] = d * a.inv_h
+        a.x[i] = a.x[i] + d
 
 
 def color_constraints(indices: np.ndarray, fixed: np.ndarray) -> np.ndarray:
@@ -343,7 +457,9 @@ class SolverClothXPBD(SolverBase, CouplingInterface):
         convex = (int(newton.GeoType.SPHERE), int(newton.GeoType.BOX), int(newton.GeoType.CAPSULE))
         self._convex_colliders = bool(np.isin(geo, convex).any())
         self.fused_sweeps = device.is_cpu
-        """One launch per sweep (all colours in one thread) instead of one per colour: on the CPU."""
+        """The CPU's path: one launch per substep (its sweeps, all colours in order, its contacts and checks in
+        one thread; one launch per sweep with self-collision, whose grid is built between launches) instead of
+        a launch per colour and per contact pass."""
         self._done = wp.zeros(1, dtype=wp.int32, device=device)
         self._residual = wp.zeros(1, dtype=float, device=device)
         self._stats = wp.zeros(3, dtype=wp.int32, device=device)
@@ -525,6 +641,11 @@ class SolverClothXPBD(SolverBase, CouplingInterface):
         velocity_scale = float(np.exp(-cfg.damping * h))
         colliders = self.colliders
         dx = self.dx
+        if self.fused_sweeps and self.grid is None:
+            a = self._substep_args(x, v, body_q, h, inv_dt2, velocity_scale)
+            for _ in range(cfg.substeps):
+                wp.launch(substep_serial, dim=1, inputs=[self.constraints, self.constraint_count, a], device=device)
+            return
         for _ in range(cfg.substeps):
             wp.launch(predict_displacements, dim=nc,
                       inputs=[ids, self.inv_mass, model.particle_world, model.gravity, int(cfg.gravity),
@@ -541,6 +662,46 @@ class SolverClothXPBD(SolverBase, CouplingInterface):
                           inputs=[ids, self.inv_mass, model.particle_world, colliders, body_q, cfg.thickness,
                                   cfg.friction, x, self.push, dx], device=device)
             wp.launch(finish_substep, dim=nc, inputs=[ids, dx, 1.0 / h, x, v], device=device)
+
+    def _substep_args(self, x: wp.array, v: wp.array, body_q: wp.array, h: float, inv_dt2: float,
+                      velocity_scale: float) -> SubstepArgs:
+        model = self.model
+        cfg = self.config
+        a = SubstepArgs()
+        a.ids = self.cloth_particles
+        a.inv_mass = self.inv_mass
+        a.particle_world = model.particle_world
+        a.gravity = model.gravity
+        a.use_gravity = int(cfg.gravity)
+        a.velocity_scale = velocity_scale
+        a.h = h
+        a.inv_h = 1.0 / h
+        a.inv_dt2 = inv_dt2
+        a.x = x
+        a.v = v
+        a.dx = self.dx
+        a.push = self.push
+        a.delta = self.delta
+        a.count = self.count
+        a.attach_count = self.attach_count
+        a.attach_particle = self._attach_particle
+        a.attach_body = self._attach_body
+        a.attach_point = self._attach_point
+        a.body_q = body_q
+        a.colliders = self.colliders
+        a.thickness = cfg.thickness
+        a.friction = cfg.friction
+        a.triangles = self.triangles
+        a.triangle_count = self.triangle_count if self._convex_colliders and cfg.triangle_contacts else 0
+        a.fw_iterations = cfg.frank_wolfe_iterations
+        a.iterations = cfg.iterations
+        a.tolerance = cfg.tolerance
+        a.check_every = cfg.check_every
+        a.residual = self._residual
+        a.done = self._done
+        a.stats = self._stats
+        a.last_residual = self._last_residual
+        return a
 
     def _solve(self, x: wp.array, dx: wp.array, body_q: wp.array, inv_dt2: float) -> None:
         """A substep's sweeps: constraints, then contacts, ``iterations`` times or, with a ``tolerance``, until
