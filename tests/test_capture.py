@@ -129,7 +129,7 @@ def test_lockstep_piece_count_follows_the_cfl_bound_the_device_saw():
     for dt_cfl, most, pieces in [(2.0e-3, 1, 11),  # the bound grew: 10 pieces needed, 11 taken
                                  (2.0e-3, 1, 11),  # the same: kept (no new capture)
                                  (2.0e-3, 2, 12),  # a piece was split on the device: one more
-                                 (2.2e-3, 1, 12),  # 10 needed (11 with the margin): within 80%, kept
+                                 (2.2e-3, 1, 12),  # 9.1 needed (10 with the margin): within 80%, kept
                                  (5.0e-3, 1, 5),   # 4 needed: fewer
                                  (0.0, 1, 5)]:     # no bound seen (no fluid stepped): kept
         lock.watch.assign(np.array([dt_cfl, most], np.float32))

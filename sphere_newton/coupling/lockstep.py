@@ -7,10 +7,10 @@ it as a plain float, so the frame can be captured). Inside a piece the fluid sti
 device (``SolverSPH.step``: a device loop, or on CUDA one unrolled substep per piece): a piece longer than the
 CFL bound is split there, never taken whole. After each piece a one-thread kernel records the smallest CFL
 bound and the most fluid substeps a piece took (or, unrolled, asked for); after the frame :meth:`LockStep.update`
-reads those two numbers (one host read, between frames) and picks the next frame's count: 10% above what the
-smallest CFL bound asks (a piece split in two steps the cloth once for two fluid substeps, and on CUDA an
-unrolled piece cannot be split at all), at least one more if a piece was split, and fewer only when the bound
-asks for less than 80% of them (a captured frame is recorded again when the count changes).
+reads those two numbers (one host read, between frames) and picks the next frame's count: the fewest pieces
+each 10% shorter than the smallest CFL bound (a piece split in two steps the cloth once for two fluid substeps,
+and on CUDA an unrolled piece cannot be split at all), at least one more if a piece was split, and fewer only
+when the bound asks for less than 80% of them (a captured frame is recorded again when the count changes).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import warp as wp
 
 from ..sph.diagnostics import F_DT_CFL, S_NEEDED, S_STEP_SUBSTEPS
 
-MARGIN = 1.1  # pieces above what the smallest CFL bound of the last frame asks
+MARGIN = 1.1  # each piece this much shorter than the smallest CFL bound of the last frame
 SHRINK = 0.8  # fewer pieces only when the CFL bound asks for less than this fraction of them
 MAX_PIECES = 100_000
 
@@ -48,7 +48,7 @@ class LockStep:
     Args:
         fluid: The fluid solver (its ``status`` / ``stats`` are read on the device after each piece).
         step_dt: The coupled step [s] the pieces divide.
-        margin: Pieces above what the smallest CFL bound of the last frame asks.
+        margin: Each piece this many times shorter than the smallest CFL bound of the last frame.
     """
 
     def __init__(self, fluid, step_dt: float, margin: float = MARGIN):
@@ -65,8 +65,11 @@ class LockStep:
         """Device: smallest CFL bound of the frame's pieces [s], most fluid substeps in one piece."""
 
     def _target(self, dt_cfl: float) -> int:
-        need = math.ceil(self.step_dt / dt_cfl - 1.0e-6)
-        return int(min(MAX_PIECES, max(1, math.ceil(self.margin * need - 1.0e-9))))
+        """The fewest equal pieces each at least ``margin`` times shorter than ``dt_cfl``. (The margin is taken
+        on the bound itself, not on the rounded-up count: a bound of 5 ms in a 16.7 ms step asks for 3.33
+        pieces, 3.67 with the margin, so 4 pieces of 4.2 ms, not 5.)"""
+        need = self.margin * self.step_dt / dt_cfl
+        return int(min(MAX_PIECES, max(1, math.ceil(need - 1.0e-6))))
 
     @property
     def piece_dt(self) -> float:
