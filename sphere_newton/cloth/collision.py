@@ -100,23 +100,41 @@ def same_world(shape_world: int, particle_world: int) -> bool:
 @wp.func
 def vertex_contact(i: int, inv_mass: wp.array[float], particle_world: wp.array[wp.int32], c: ClothColliders,
                    body_q: wp.array[wp.transform], thickness: float, x: wp.array[wp.vec3], dx: wp.array[wp.vec3],
-                   push: wp.array[float]):
-    """Project dynamic cloth vertex ``i`` (at ``x + dx``) ``thickness`` outside every shape of its world."""
+                   push: wp.array[float], clear_at: wp.array[wp.vec3], clear: wp.array[float]):
+    """Project dynamic cloth vertex ``i`` (at ``x + dx``) ``thickness`` outside every shape of its world.
+
+    A vertex that touched no shape leaves its point (``clear_at``) and how far it may move from it before it
+    can touch one (``clear``: the nearest shape's distance less the thickness; a signed distance changes by at
+    most the distance moved, and a mesh farther than its search distance is at least that far). Until it moves
+    that far, the shapes are not asked again: they would find no contact. ``clear`` is 0 at a substep's start
+    (the bodies may have moved)."""
     if inv_mass[i] == 0.0:
         return
     d0 = dx[i]
     xi = x[i] + d0
+    if wp.length(xi - clear_at[i]) < clear[i]:
+        return
     total = float(0.0)
+    nearest = float(FAR)
     for k in range(c.count):
         if not same_world(c.world[k], particle_world[i]):
             continue
         d, n = shape_distance(c, k, body_q, xi)
+        if c.geo_type[k] == GEO_MESH:
+            nearest = wp.min(nearest, wp.min(d, c.mesh_search))
+        else:
+            nearest = wp.min(nearest, d)
         if d < thickness:
             xi = xi + n * (thickness - d)
             d0 = d0 + n * (thickness - d)
             total += thickness - d
     dx[i] = d0
     push[i] = push[i] + total
+    if total == 0.0:
+        clear_at[i] = xi
+        clear[i] = nearest - thickness
+    else:
+        clear[i] = 0.0
 
 
 @wp.kernel
@@ -130,13 +148,15 @@ def vertex_contacts(
     x: wp.array[wp.vec3],
     dx: wp.array[wp.vec3],
     push: wp.array[float],
+    clear_at: wp.array[wp.vec3],
+    clear: wp.array[float],
     done: wp.array[wp.int32],
 ):
     """Project each dynamic cloth vertex (at ``x + dx``) ``thickness`` outside every shape of its world (a
     no-op once the substep's sweeps have converged, ``done[0]``)."""
     if done[0] != 0:
         return
-    vertex_contact(ids[wp.tid()], inv_mass, particle_world, c, body_q, thickness, x, dx, push)
+    vertex_contact(ids[wp.tid()], inv_mass, particle_world, c, body_q, thickness, x, dx, push, clear_at, clear)
 
 
 @wp.func

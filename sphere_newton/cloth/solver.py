@@ -52,9 +52,11 @@ def copy_particles(ids: wp.array[wp.int32], q_in: wp.array[wp.vec3], qd_in: wp.a
 @wp.func
 def predict_displacement(i: int, inv_mass: wp.array[float], particle_world: wp.array[wp.int32],
                          gravity: wp.array[wp.vec3], use_gravity: int, velocity_scale: float, dt: float,
-                         v: wp.array[wp.vec3], dx: wp.array[wp.vec3], push: wp.array[float]):
-    """Particle ``i``'s predicted displacement: damped velocity plus gravity (zero for fixed particles)."""
+                         v: wp.array[wp.vec3], dx: wp.array[wp.vec3], push: wp.array[float], clear: wp.array[float]):
+    """Particle ``i``'s predicted displacement: damped velocity plus gravity (zero for fixed particles); its
+    contact push and clearance (:func:`~sphere_newton.cloth.collision.vertex_contact`) start at zero."""
     push[i] = 0.0
+    clear[i] = 0.0
     if inv_mass[i] == 0.0:
         dx[i] = wp.vec3(0.0)
         return
@@ -76,10 +78,11 @@ def predict_displacements(
     v: wp.array[wp.vec3],
     dx: wp.array[wp.vec3],
     push: wp.array[float],
+    clear: wp.array[float],
 ):
     """The substep's predicted displacement (:func:`predict_displacement`), one thread per cloth particle."""
     predict_displacement(ids[wp.tid()], inv_mass, particle_world, gravity, use_gravity, velocity_scale, dt, v, dx,
-                         push)
+                         push, clear)
 
 
 @wp.kernel
@@ -326,6 +329,8 @@ class SubstepArgs:
     v: wp.array[wp.vec3]
     dx: wp.array[wp.vec3]
     push: wp.array[float]
+    clear_at: wp.array[wp.vec3]
+    clear: wp.array[float]
     delta: wp.array[wp.vec3]
     count: wp.array[float]
     attach_count: int
@@ -358,7 +363,7 @@ def substep_serial(cons: Constraints, n: int, a: SubstepArgs):
     nc = a.ids.shape[0]
     for k in range(nc):
         predict_displacement(a.ids[k], a.inv_mass, a.particle_world, a.gravity, a.use_gravity, a.velocity_scale, a.h,
-                             a.v, a.dx, a.push)
+                             a.v, a.dx, a.push, a.clear)
     for k in range(a.attach_count):
         i = a.attach_particle[k]
         a.dx[i] = wp.transform_point(a.body_q[a.attach_body[k]], a.attach_point[k]) - a.x[i]
@@ -375,7 +380,8 @@ def substep_serial(cons: Constraints, n: int, a: SubstepArgs):
                 project(cons, k, a.inv_dt2, a.inv_mass, a.x, a.dx)
             if col.count > 0:
                 for k in range(nc):
-                    vertex_contact(a.ids[k], a.inv_mass, a.particle_world, col, a.body_q, a.thickness, a.x, a.dx, a.push)
+                    vertex_contact(a.ids[k], a.inv_mass, a.particle_world, col, a.body_q, a.thickness, a.x, a.dx,
+                                   a.push, a.clear_at, a.clear)
             for t in range(a.triangle_count):
                 triangle_contact(a.triangles[t], a.inv_mass, a.particle_world, col, a.body_q, a.thickness,
                                  a.fw_iterations, a.x, a.dx, a.delta, a.count)
@@ -467,6 +473,8 @@ class SolverClothXPBD(SolverBase, CouplingInterface):
         m = max(n, 1)
         self.dx = wp.zeros(m, dtype=wp.vec3, device=device)
         self.push = wp.zeros(m, dtype=float, device=device)
+        self.clear_at = wp.zeros(m, dtype=wp.vec3, device=device)
+        self.clear = wp.zeros(m, dtype=float, device=device)
         self.delta = wp.zeros(m, dtype=wp.vec3, device=device)
         self.count = wp.zeros(m, dtype=float, device=device)
         self._no_bodies = wp.zeros(1, dtype=wp.transform, device=device)
@@ -649,7 +657,7 @@ class SolverClothXPBD(SolverBase, CouplingInterface):
         for _ in range(cfg.substeps):
             wp.launch(predict_displacements, dim=nc,
                       inputs=[ids, self.inv_mass, model.particle_world, model.gravity, int(cfg.gravity),
-                              velocity_scale, h, v, dx, self.push], device=device)
+                              velocity_scale, h, v, dx, self.push, self.clear], device=device)
             if self.attach_count:
                 wp.launch(follow_bodies, dim=self.attach_count,
                           inputs=[self._attach_particle, self._attach_body, self._attach_point, body_q, x, dx],
@@ -681,6 +689,8 @@ class SolverClothXPBD(SolverBase, CouplingInterface):
         a.v = v
         a.dx = self.dx
         a.push = self.push
+        a.clear_at = self.clear_at
+        a.clear = self.clear
         a.delta = self.delta
         a.count = self.count
         a.attach_count = self.attach_count
@@ -748,7 +758,7 @@ class SolverClothXPBD(SolverBase, CouplingInterface):
         if c.count:
             wp.launch(vertex_contacts, dim=self.cloth_count,
                       inputs=[self.cloth_particles, self.inv_mass, model.particle_world, c, body_q, cfg.thickness, x,
-                              dx, self.push, self._done], device=device)
+                              dx, self.push, self.clear_at, self.clear, self._done], device=device)
         averaged = False
         if self._convex_colliders and cfg.triangle_contacts and self.triangle_count:
             wp.launch(triangle_contacts, dim=self.triangle_count,
