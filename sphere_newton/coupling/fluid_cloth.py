@@ -380,26 +380,29 @@ def count_crossings(a: ContactPass):
     crossing_particle(a, wp.tid())
 
 
-@wp.kernel
-def centroid_bounds(tris: wp.array[wp.vec3i], count: int, centroids: wp.array[wp.vec3], margin: float,
-                    bounds: wp.array[wp.vec3]):
-    """One thread: the corners of the centroids' box, widened by ``margin``."""
+@wp.func
+def centroid_bounds(a: ContactPass, count: int):
+    """The corners of the grid's centroids, widened by two query radii (a query visits the cells within a query
+    radius of its point, cells one query radius wide), into ``a.bounds``."""
     lo = wp.vec3(1.0e30)
     hi = wp.vec3(-1.0e30)
     for t in range(count):
-        c = centroids[t]
+        c = a.centroids[t]
         lo = wp.min(lo, c)
         hi = wp.max(hi, c)
-    bounds[0] = lo - wp.vec3(margin)
-    bounds[1] = hi + wp.vec3(margin)
+    margin = wp.vec3(2.0 * a.query_radius)
+    a.bounds[0] = lo - margin
+    a.bounds[1] = hi + margin
 
 
 @wp.kernel
-def resolve_serial(a: ContactPass, n: int, n_cloth: int, iterations: int, side_passes: int, crossings: int):
+def resolve_serial(a: ContactPass, n: int, n_cloth: int, n_tris: int, iterations: int, side_passes: int,
+                   crossings: int):
     """A whole resolve in one thread (the CPU, where a kernel's threads run one after the other anyway: the
     same passes in the same order as one launch per pass): contact iterations, side passes, the crossing count.
     Once a pass finds no contact at all nothing moves, so the later passes (which would find none either) are
     skipped."""
+    centroid_bounds(a, n_tris)
     for k in range(iterations + side_passes):
         final = int(0)
         if k >= iterations:
@@ -465,6 +468,7 @@ class FluidClothCoupling:
         self.crossings_path = wp.zeros(3, dtype=wp.int32, device=device)  # count, last particle, its triangle
         self.contacts = wp.zeros(1, dtype=wp.int32, device=device)
         self.bounds = wp.zeros(2, dtype=wp.vec3, device=device)
+        self._args: list = []
         self.serial = device.is_cpu
         """One launch per resolve, every pass in one thread, particles far from the cloth's box skipped without
         a grid query, the passes after one that found no contact skipped (the CPU): the same results as a
@@ -503,10 +507,6 @@ class FluidClothCoupling:
         wp.launch(triangle_centroids, dim=self.tri_count, inputs=[self.cloth.triangles, x, self.centroids],
                   device=device)
         self.grid.build(self.centroids, self.query_radius)
-        if self.serial:
-            # a query visits the cells within a query radius of its point, cells one query radius wide
-            wp.launch(centroid_bounds, dim=1, inputs=[self.cloth.triangles, self.tri_count, self.centroids,
-                                                      2.0 * self.query_radius, self.bounds], device=device)
 
     def before_advance(self, solver, view, body_q: wp.array) -> None:
         if self.tri_count:
@@ -517,16 +517,17 @@ class FluidClothCoupling:
             self._resolve(view.x, view.v, view.flags, view.rest_density, view.world, 0.0)
             wp.copy(self.x_before_cloth, view.x)  # the reference of the next substep: the cloth as it is now
 
-    def _resolve(self, x: wp.array, v: wp.array, flags: wp.array, rest_density: wp.array, world: wp.array,
-                 dt: float) -> None:
-        """Contact iterations for the motion from (``x_old``, cloth at ``x_before_cloth``) to now over ``dt``
-        (0: the fluid's substep, read on the device), then the side passes, then the crossing count."""
+    def _pass_args(self, x: wp.array, v: wp.array, flags: wp.array, rest_density: wp.array, world: wp.array,
+                   dt: float) -> ContactPass:
+        """The passes' arguments, kept for the arrays they were made for (a struct costs about 4 us a field to
+        fill on the host, a host-stepped resolve 0.1 ms)."""
+        key = (x, v, flags, rest_density, world, self.cloth.inv_mass, dt, self.serial)
+        for k, a in self._args:
+            if all(p is q or (isinstance(p, (float, bool)) and p == q) for p, q in zip(k, key, strict=True)):
+                return a
         model = self.model
-        device = model.device
-        n = model.particle_count
         cloth = self.cloth
         solver = self.fluid
-        self._build_grid(x)
         a = ContactPass()
         a.grid = self.grid.id
         a.query_radius = self.query_radius
@@ -553,10 +554,23 @@ class FluidClothCoupling:
         a.crossings = self.crossings_path
         a.bounds = self.bounds
         a.cull = 1 if self.serial else 0
-        a.dt = float(dt)
+        a.dt = dt
+        self._args = [*self._args[-7:], (key, a)]
+        return a
+
+    def _resolve(self, x: wp.array, v: wp.array, flags: wp.array, rest_density: wp.array, world: wp.array,
+                 dt: float) -> None:
+        """Contact iterations for the motion from (``x_old``, cloth at ``x_before_cloth``) to now over ``dt``
+        (0: the fluid's substep, read on the device), then the side passes, then the crossing count."""
+        model = self.model
+        device = model.device
+        n = model.particle_count
+        cloth = self.cloth
+        self._build_grid(x)
+        a = self._pass_args(x, v, flags, rest_density, world, float(dt))
         if self.serial:
-            wp.launch(resolve_serial, dim=1, inputs=[a, n, cloth.cloth_count, self.iterations, self.side_passes,
-                                                     int(self.count_crossings)], device=device)
+            wp.launch(resolve_serial, dim=1, inputs=[a, n, cloth.cloth_count, self.tri_count, self.iterations,
+                                                     self.side_passes, int(self.count_crossings)], device=device)
             return
         for k in range(self.iterations + self.side_passes):
             final = 1 if k >= self.iterations else 0
