@@ -183,6 +183,11 @@ class ContactPass:
 
     grid: wp.uint64
     query_radius: float
+    travel: float
+    """The part of ``query_radius`` that allows for a particle's motion over the step (one fluid spacing)."""
+    motion: wp.array[float]
+    """With ``cull``: the farthest a cloth vertex has moved since the reference (``x_ref``), at the start of the
+    resolve."""
     tris: wp.array[wp.vec3i]
     centroids: wp.array[wp.vec3]
     """The triangle centroids the grid holds (where the resolve started)."""
@@ -223,11 +228,21 @@ def far_from_cloth(a: ContactPass, xn: wp.vec3) -> bool:
 
 
 @wp.func
-def near(a: ContactPass, t: int, xn: wp.vec3) -> bool:
-    """Triangle ``t``'s centroid lies within the query radius of ``xn`` (a grid query visits whole cells, a
-    cube two to three radii wide: the triangles in its corners are too far for a contact)."""
+def reach(a: ContactPass, xo: wp.vec3, xn: wp.vec3) -> float:
+    """How far from ``xn`` a triangle's centroid can be and still make a contact: the query radius, its
+    allowance for the particle's motion (one spacing) replaced, with ``cull``, by the particle's own motion
+    plus the cloth's farthest (a crossing happens where the particle and the moving triangle meet), if less."""
+    if a.cull == 0:
+        return a.query_radius
+    return a.query_radius - a.travel + wp.min(a.travel, wp.length(xn - xo) + a.motion[0])
+
+
+@wp.func
+def near(a: ContactPass, t: int, xn: wp.vec3, r: float) -> bool:
+    """Triangle ``t``'s centroid lies within ``r`` of ``xn`` (a grid query visits whole cells, a cube two to
+    three radii wide: the triangles in its corners are too far for a contact)."""
     d = a.centroids[t] - xn
-    return wp.dot(d, d) <= a.query_radius * a.query_radius
+    return wp.dot(d, d) <= r * r
 
 
 @wp.func
@@ -246,10 +261,11 @@ def count_particle(a: ContactPass, i: int, final: int) -> float:
     band = fluid_band(a.radius, i, a.thickness)
     x = a.x
     x_ref = a.x_ref
-    query = wp.hash_grid_query(a.grid, xn, a.query_radius)
+    r = reach(a, xo, xn)
+    query = wp.hash_grid_query(a.grid, xn, r)
     t = int(0)
     while wp.hash_grid_query_next(query, t):
-        if not near(a, t, xn):
+        if not near(a, t, xn, r):
             continue
         f = a.tris[t]
         if a.world[f[0]] != a.world[i]:
@@ -287,10 +303,11 @@ def solve_particle(a: ContactPass, i: int, final: int):
     count = a.count
     wp.atomic_add(a.contacts, 0, 1)
     dxp = wp.vec3(0.0)
-    query = wp.hash_grid_query(a.grid, xn, a.query_radius)
+    r = reach(a, xo, xn)
+    query = wp.hash_grid_query(a.grid, xn, r)
     t = int(0)
     while wp.hash_grid_query_next(query, t):
-        if not near(a, t, xn):
+        if not near(a, t, xn, r):
             continue
         f = a.tris[t]
         if a.world[f[0]] != a.world[i]:
@@ -342,10 +359,11 @@ def crossing_particle(a: ContactPass, i: int):
         return
     x = a.x
     x_ref = a.x_ref
-    query = wp.hash_grid_query(a.grid, xn, a.query_radius)
+    r = reach(a, xo, xn)
+    query = wp.hash_grid_query(a.grid, xn, r)
     t = int(0)
     while wp.hash_grid_query_next(query, t):
-        if not near(a, t, xn):
+        if not near(a, t, xn, r):
             continue
         f = a.tris[t]
         if a.world[f[0]] != a.world[i]:
@@ -393,6 +411,11 @@ def centroid_bounds(a: ContactPass, count: int):
     margin = wp.vec3(2.0 * a.query_radius)
     a.bounds[0] = lo - margin
     a.bounds[1] = hi + margin
+    m = float(0.0)
+    for j in range(a.cloth_ids.shape[0]):
+        k = a.cloth_ids[j]
+        m = wp.max(m, wp.length(a.x[k] - a.x_ref[k]))
+    a.motion[0] = m
 
 
 @wp.kernel
@@ -468,6 +491,7 @@ class FluidClothCoupling:
         self.crossings_path = wp.zeros(3, dtype=wp.int32, device=device)  # count, last particle, its triangle
         self.contacts = wp.zeros(1, dtype=wp.int32, device=device)
         self.bounds = wp.zeros(2, dtype=wp.vec3, device=device)
+        self.motion = wp.zeros(1, dtype=float, device=device)
         self._args: list = []
         self.serial = device.is_cpu
         """One launch per resolve, every pass in one thread, particles far from the cloth's box skipped without
@@ -531,6 +555,8 @@ class FluidClothCoupling:
         a = ContactPass()
         a.grid = self.grid.id
         a.query_radius = self.query_radius
+        a.travel = self.fluid.spacing
+        a.motion = self.motion
         a.tris = cloth.triangles
         a.centroids = self.centroids
         a.cloth_ids = cloth.cloth_particles
