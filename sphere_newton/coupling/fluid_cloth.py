@@ -45,6 +45,7 @@ BARY_EPS = wp.constant(1.0e-4)
 # triangle: enough above float32 round-off that the next test still sees it on its side, small against the gap
 # between particles on the two sides of the cloth
 SIDE_MARGIN = wp.constant(0.1)
+HIT_SLOTS = wp.constant(8)  # contacts per particle a count keeps for its solve (the CPU's one-thread resolve)
 
 
 @wp.kernel
@@ -210,6 +211,12 @@ class ContactPass:
     delta: wp.array[wp.vec3]
     contacts: wp.array[wp.int32]
     crossings: wp.array[wp.int32]
+    hit_tri: wp.array[wp.int32]
+    """With ``cull``: the first ``HIT_SLOTS`` contacts each particle's count found (triangle, C, signed normal,
+    barycentric coordinates), which its solve then projects without a second query."""
+    hit_c: wp.array[float]
+    hit_n: wp.array[wp.vec3]
+    hit_bc: wp.array[wp.vec3]
     bounds: wp.array[wp.vec3]
     """Lower and upper corner of the centroids in the grid, widened by two query radii: a particle outside
     finds no triangle in the grid's query (``cull``)."""
@@ -272,6 +279,13 @@ def count_particle(a: ContactPass, i: int, final: int) -> float:
             continue
         hit, C, ns, bc = swept_contact(xo, xn, x[f[0]], x[f[1]], x[f[2]], x_ref[f[0]], x_ref[f[1]], x_ref[f[2]], band)
         if hit and (final == 0 or C + band < SIDE_MARGIN * band):
+            slot = int(own)
+            if a.cull != 0 and slot < HIT_SLOTS:  # kept for solve_particle, which would find the same
+                k = i * HIT_SLOTS + slot
+                a.hit_tri[k] = t
+                a.hit_c[k] = C
+                a.hit_n[k] = ns
+                a.hit_bc[k] = bc
             own += 1.0
             wp.atomic_add(a.count, f[0], 1.0)
             wp.atomic_add(a.count, f[1], 1.0)
@@ -298,41 +312,56 @@ def solve_particle(a: ContactPass, i: int, final: int):
     xn = a.x[i]
     band = fluid_band(a.radius, i, a.thickness)
     wp_ = a.fluid_inv_mass[i]
-    x = a.x
-    x_ref = a.x_ref
-    count = a.count
     wp.atomic_add(a.contacts, 0, 1)
     dxp = wp.vec3(0.0)
-    r = reach(a, xo, xn)
-    query = wp.hash_grid_query(a.grid, xn, r)
-    t = int(0)
-    while wp.hash_grid_query_next(query, t):
-        if not near(a, t, xn, r):
-            continue
-        f = a.tris[t]
-        if a.world[f[0]] != a.world[i]:
-            continue
-        hit, C, ns, bc = swept_contact(xo, xn, x[f[0]], x[f[1]], x[f[2]], x_ref[f[0]], x_ref[f[1]], x_ref[f[2]], band)
-        if not hit:
-            continue
-        if final != 0:  # a side pass: restore the side, to the margin only
-            if C + band >= SIDE_MARGIN * band:
+    if a.cull != 0 and own <= float(HIT_SLOTS):
+        # the contacts count_particle found and kept, in the order it found them
+        for s in range(int(own)):
+            k = i * HIT_SLOTS + s
+            dxp = dxp + project_contact(a, a.tris[a.hit_tri[k]], a.hit_c[k], a.hit_n[k], a.hit_bc[k], wp_, own, band,
+                                        final)
+    else:
+        x = a.x
+        x_ref = a.x_ref
+        r = reach(a, xo, xn)
+        query = wp.hash_grid_query(a.grid, xn, r)
+        t = int(0)
+        while wp.hash_grid_query_next(query, t):
+            if not near(a, t, xn, r):
                 continue
-            C = C + band - SIDE_MARGIN * band
-        w0 = a.cloth_inv_mass[f[0]]
-        w1 = a.cloth_inv_mass[f[1]]
-        w2 = a.cloth_inv_mass[f[2]]
-        denom = wp_ + w0 * bc[0] * bc[0] + w1 * bc[1] * bc[1] + w2 * bc[2] * bc[2]
-        if denom <= 0.0:
-            continue
-        share = wp.max(wp.max(own, count[f[0]]), wp.max(count[f[1]], count[f[2]]))
-        lam = -C / denom / share
-        dxp += ns * (wp_ * lam)
-        wp.atomic_add(a.delta, f[0], ns * (-w0 * bc[0] * lam))
-        wp.atomic_add(a.delta, f[1], ns * (-w1 * bc[1] * lam))
-        wp.atomic_add(a.delta, f[2], ns * (-w2 * bc[2] * lam))
+            f = a.tris[t]
+            if a.world[f[0]] != a.world[i]:
+                continue
+            hit, C, ns, bc = swept_contact(xo, xn, x[f[0]], x[f[1]], x[f[2]], x_ref[f[0]], x_ref[f[1]], x_ref[f[2]],
+                                           band)
+            if not hit:
+                continue
+            if final != 0 and C + band >= SIDE_MARGIN * band:  # a side pass: only particles behind or at the margin
+                continue
+            dxp = dxp + project_contact(a, f, C, ns, bc, wp_, own, band, final)
     a.x[i] = xn + dxp
     a.v[i] = a.v[i] + dxp / step_dt(a.substep_dt, a.dt)
+
+
+@wp.func
+def project_contact(a: ContactPass, f: wp.vec3i, C: float, ns: wp.vec3, bc: wp.vec3, wp_: float, own: float,
+                    band: float, final: int) -> wp.vec3:
+    """One contact's projection: the vertex corrections gathered in ``a.delta``; returns the particle's."""
+    if final != 0:  # a side pass: restore the side, to the margin only
+        C = C + band - SIDE_MARGIN * band
+    w0 = a.cloth_inv_mass[f[0]]
+    w1 = a.cloth_inv_mass[f[1]]
+    w2 = a.cloth_inv_mass[f[2]]
+    denom = wp_ + w0 * bc[0] * bc[0] + w1 * bc[1] * bc[1] + w2 * bc[2] * bc[2]
+    if denom <= 0.0:
+        return wp.vec3(0.0)
+    count = a.count
+    share = wp.max(wp.max(own, count[f[0]]), wp.max(count[f[1]], count[f[2]]))
+    lam = -C / denom / share
+    wp.atomic_add(a.delta, f[0], ns * (-w0 * bc[0] * lam))
+    wp.atomic_add(a.delta, f[1], ns * (-w1 * bc[1] * lam))
+    wp.atomic_add(a.delta, f[2], ns * (-w2 * bc[2] * lam))
+    return ns * (wp_ * lam)
 
 
 @wp.func
@@ -492,6 +521,11 @@ class FluidClothCoupling:
         self.contacts = wp.zeros(1, dtype=wp.int32, device=device)
         self.bounds = wp.zeros(2, dtype=wp.vec3, device=device)
         self.motion = wp.zeros(1, dtype=float, device=device)
+        slots = n * int(HIT_SLOTS) if device.is_cpu else 1
+        self.hit_tri = wp.zeros(slots, dtype=wp.int32, device=device)
+        self.hit_c = wp.zeros(slots, dtype=float, device=device)
+        self.hit_n = wp.zeros(slots, dtype=wp.vec3, device=device)
+        self.hit_bc = wp.zeros(slots, dtype=wp.vec3, device=device)
         self._args: list = []
         self.serial = device.is_cpu
         """One launch per resolve, every pass in one thread, particles far from the cloth's box skipped without
@@ -579,6 +613,10 @@ class FluidClothCoupling:
         a.contacts = self.contacts
         a.crossings = self.crossings_path
         a.bounds = self.bounds
+        a.hit_tri = self.hit_tri
+        a.hit_c = self.hit_c
+        a.hit_n = self.hit_n
+        a.hit_bc = self.hit_bc
         a.cull = 1 if self.serial else 0
         a.dt = dt
         self._args = [*self._args[-7:], (key, a)]
