@@ -43,6 +43,9 @@ def step_rigid(solver, state: newton.State, scratch: newton.State, control: newt
         wp.copy(state.joint_qd, scratch.joint_qd)
 
 
+MAX_GRAPHS = 8  # captured frames kept, one per lock-step piece count
+
+
 class SceneStepper:
     """Runs the solvers a scene has, in place on one :class:`newton.State`.
 
@@ -118,7 +121,8 @@ class SceneStepper:
         """:attr:`time` on the device (the one-world emitters' clock; advanced only if there are such emitters)."""
         self._clocked = any(not e.worlds for e in self.emitters)
         self.step_time = 0.0  # wall-clock seconds of the last frame
-        self.graph = None
+        self._graphs: dict = {}
+        self._graph = None
         self.capture = capture
         self.fluid_cloth: FluidClothCoupling | None = None
         self.fluid_rigid: FluidRigidCoupling | None = None
@@ -292,12 +296,32 @@ class SceneStepper:
             self._coupled_step(h)
             lock.after_piece()
 
+    @property
+    def graph(self):
+        """The captured frame being replayed (``None``: the next frame is captured again; setting ``None`` also
+        forgets the frames kept for other lock-step piece counts)."""
+        return self._graph
+
+    @graph.setter
+    def graph(self, graph) -> None:
+        self._graph = graph
+        if graph is None:
+            self._graphs.clear()
+
+    def _graph_key(self) -> tuple:
+        pieces = self.lockstep.pieces if self.lockstep is not None else 0
+        fixed = self.fluid.fixed_substeps if self.fluid is not None else None
+        return pieces, fixed, self.substeps, self.frame_dt
+
     def _capture(self) -> None:
         t = self.time
         with wp.ScopedCapture(device=self.model.device) as cap:
             self._simulate()
         self.time = t
-        self.graph = cap.graph
+        self._graph = cap.graph
+        if len(self._graphs) >= MAX_GRAPHS:
+            self._graphs.pop(next(iter(self._graphs)))
+        self._graphs[self._graph_key()] = cap.graph
 
     def step(self) -> None:
         """Advance one frame; raises :class:`~sphere_newton.sph.SimulationDivergedError` on blow-up.
@@ -334,7 +358,9 @@ class SceneStepper:
             total = self.fluid.diagnostics()["substeps_total"]
             self.frame_substeps, self._substeps_seen = total - self._substeps_seen, total
         if self.lockstep is not None and self.lockstep.update():
-            self.graph = None
+            # a frame of the new piece count: the one captured before, if any (a capture costs more than a
+            # host-stepped frame on the CPU, and a scene whose CFL bound moves comes back to earlier counts)
+            self._graph = self._graphs.get(self._graph_key())
         self.energy.check(self.state, self.frame)
         if unroll:
             d = self.fluid.diagnostics()
