@@ -76,6 +76,23 @@ def test_momentum_exchange_is_equal_and_opposite(method):
     assert stepper.fluid_cloth.crossings == 0
 
 
+def test_one_launch_resolve_equals_one_launch_per_pass():
+    """The CPU's one-thread contact resolve (its culls, its kept contacts, its early end) gives the positions
+    and contact counts of the launch-per-pass path (the CUDA one) on a blob thrown into a free cloth."""
+    results = []
+    for serial in (True, False):
+        model = _free_flying_model()[0]
+        fluid = SolverSPH(model, SPHConfig(method="dfsph", speed_of_sound=20.0))
+        cloth = SolverClothXPBD(model, ClothConfig(damping=0.0, substeps=1, iterations=4))
+        stepper = SceneStepper(model, fluid=fluid, frame_dt=1.0 / 60.0, cloth=cloth)
+        stepper.fluid_cloth.serial = serial
+        for _ in range(12):
+            stepper.step()
+        results.append((stepper.state.particle_q.numpy(), stepper.fluid_cloth.contact_count))
+    assert results[0][1] == results[1][1] > 0, (results[0][1], results[1][1])
+    np.testing.assert_allclose(results[0][0], results[1][0], atol=1e-6)
+
+
 def test_fast_particle_does_not_tunnel_through_cloth():
     """A 10 m/s particle stepped 5 cm at a time (three times the contact distance) stays above a pinned cloth:
     the contact test sweeps the particle's path."""
