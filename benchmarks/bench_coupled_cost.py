@@ -8,6 +8,8 @@ at equal particle count (the fluid, its emitters and colliders unchanged), host-
 ``sheet`` is a hand-authored coupled scene (a water block falling onto a cloth pinned at its corners in a
 box tank, :func:`build_sheet`). For each scene and each of ``coupled`` / ``fluid only`` it prints frames/s,
 fluid substeps per frame and lock-step pieces per frame; the ratio is fluid-only frames/s over coupled frames/s.
+The two runs of a pair step their frames in turn (each frame timed on its own), so the load of a shared machine
+falls on both alike.
 ``--breakdown`` times the parts of host-stepped coupled frames instead (ms per frame).
 """
 
@@ -69,25 +71,34 @@ def make_run(name: str, particles: int, device, capture: bool, coupled: bool):
                                substeps=old.substeps, emitters=old.emitters)
 
 
-def measure(name: str, particles: int, device, capture: bool, coupled: bool, frames: int, warmup: int) -> dict:
-    fluid, stepper = make_run(name, particles, device, capture, coupled)
-    for _ in range(warmup):
-        stepper.step()
+def measure_pair(name: str, particles: int, device, capture: bool, frames: int, warmup: int) -> dict:
+    """The coupled run and the fluid-only run side by side, their frames interleaved (coupled, fluid only,
+    coupled, ...), each frame timed on its own: a machine shared with other jobs slows both alike."""
+    runs = {coupled: make_run(name, particles, device, capture, coupled) for coupled in (True, False)}
+    for fluid, stepper in runs.values():
+        for _ in range(warmup):
+            stepper.step()
     wp.synchronize_device(device)
-    s0 = fluid.diagnostics()["substeps_total"]
-    pieces = 0
-    t0 = time.perf_counter()
+    start = {c: fluid.diagnostics()["substeps_total"] for c, (fluid, _) in runs.items()}
+    wall = dict.fromkeys(runs, 0.0)
+    pieces = dict.fromkeys(runs, 0)
     for _ in range(frames):
-        stepper.step()
-        pieces += stepper.lockstep.pieces * stepper.substeps if stepper.lockstep is not None else 0
-    wp.synchronize_device(device)
-    wall = time.perf_counter() - t0
-    substeps = fluid.diagnostics()["substeps_total"] - s0
-    return {"scene": name, "coupled": coupled, "captured": capture, "fluid_particles": fluid.fluid_count,
+        for coupled, (_, stepper) in runs.items():
+            t0 = time.perf_counter()
+            stepper.step()  # synchronises the device at its end
+            wall[coupled] += time.perf_counter() - t0
+            if stepper.lockstep is not None:
+                pieces[coupled] += stepper.lockstep.pieces * stepper.substeps
+    rows = {}
+    for coupled, (fluid, stepper) in runs.items():
+        rows[coupled] = {
+            "scene": name, "coupled": coupled, "captured": capture, "fluid_particles": fluid.fluid_count,
             "cloth_vertices": stepper.cloth.cloth_count if stepper.cloth is not None else 0,
             "bodies": stepper.model.body_count if stepper.rigid is not None else 0, "frames": frames,
-            "frames_per_second": frames / wall, "substeps_per_frame": substeps / frames,
-            "pieces_per_frame": pieces / frames}
+            "frames_per_second": frames / wall[coupled],
+            "substeps_per_frame": (fluid.diagnostics()["substeps_total"] - start[coupled]) / frames,
+            "pieces_per_frame": pieces[coupled] / frames}
+    return rows
 
 
 def breakdown(name: str, particles: int, device, frames: int, warmup: int) -> dict:
@@ -140,10 +151,9 @@ def main(argv=None) -> int:
     rows = []
     for name in args.scenes:
         for capture in captures:
-            pair = {}
+            pair = measure_pair(name, args.particles, args.device, capture, args.frames, args.warmup)
             for coupled in (True, False):
-                r = measure(name, args.particles, args.device, capture, coupled, args.frames, args.warmup)
-                pair[coupled] = r
+                r = pair[coupled]
                 rows.append(r)
                 print(f"{name:10s} {'coupled' if coupled else 'fluid only':10s} captured={capture!s:5s} "
                       f"{r['fluid_particles']:6d} fluid  {r['frames_per_second']:7.3f} frames/s  "
