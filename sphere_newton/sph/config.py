@@ -14,7 +14,7 @@ from .methods import DEFAULT_METHOD, METHOD_NAMES, all_methods, get_method
 
 KERNELS = ("cubic", "wendland_c2")
 VISCOSITY_MODELS = ("artificial", "xsph", "none")
-NEIGHBOR_SEARCHES = ("hashgrid", "sorted", "cells")
+NEIGHBOR_SEARCHES = ("hashgrid", "sorted", "cells", "tiles")
 METHODS = METHOD_NAMES
 """The registered pressure methods (:data:`~sphere_newton.sph.methods.PRESSURE_METHODS`)."""
 BOUNDARY_MODES = tuple(BOUNDARY_MODELS)
@@ -61,7 +61,9 @@ class SPHConfig:
     """Neighbour search: ``"hashgrid"`` (Warp's HashGrid over the particles in place), ``"sorted"`` (the same
     grid over copies of the particle arrays reordered by cell each step, so neighbours are read coalesced) or
     ``"cells"`` (the reordered copies, searched through compact cell ranges of a dense grid over the domain:
-    radix-sorted cell keys and a prefix sum, 9 contiguous rows per query; needs a container or domain)."""
+    radix-sorted cell keys and a prefix sum, 9 contiguous rows per query; needs a container or domain) or
+    ``"tiles"`` (the same cells, the density pass task-based: a block of threads per cell, its neighbour cells'
+    candidates staged through shared memory with Warp's tile API; bit-identical to ``"cells"`` on the CPU)."""
     max_neighbors: int | None = None
     """Capacity of the per-particle neighbour list the density pass writes and every later pass of the substep
     reads (``None``: 1.5 x the lattice count 4/3 pi (h / l)^3 plus 8, e.g. 58 at h = 2 l). A particle with more

@@ -8,7 +8,8 @@ Two structures, chosen by ``SPHConfig.neighbor_search``:
 - **Compact cell ranges** (``"cells"``): the particles are radix-sorted by the index of their cell in a dense
   grid over the domain, a prefix sum of the cell counts gives each cell's first sorted index, and a query
   reads 9 contiguous rows of 3 cells (``offsets[row + x0] .. offsets[row + x1 + 1]``) from a sorted copy of
-  the positions, so the candidates of neighbouring threads are neighbouring memory.
+  the positions, so the candidates of neighbouring threads are neighbouring memory. ``"tiles"`` builds the same
+  structure; its density pass runs a block of threads per cell (:mod:`sphere_newton.sph.tiles`).
 
 Worlds are kept apart by placing each world's particles at its own place on a lattice before they go into
 the grid (``grid_point``), not by Warp's per-cell group filter, whose two binary searches per cell cost more
@@ -153,9 +154,10 @@ class NeighborSearch:
     Args:
         model: The Newton model.
         radius: Cell size and query radius [m] (the support radius).
-        traversal: ``"hashgrid"`` (Warp's HashGrid) or ``"cells"`` (compact cell ranges).
-        lower: Lower corner of world 0's domain [m] (``"cells"`` only).
-        lattice_extent: Extent of the lattice of all worlds' domains [m] (``"cells"`` only).
+        traversal: ``"hashgrid"`` (Warp's HashGrid) or ``"cells"`` / ``"tiles"`` (compact cell ranges; after
+            :meth:`build`, ``keys[:n]`` holds the sorted cell keys, past the last cell for non-fluid particles).
+        lower: Lower corner of world 0's domain [m] (compact cell ranges only).
+        lattice_extent: Extent of the lattice of all worlds' domains [m] (compact cell ranges only).
     """
 
     def __init__(self, model: newton.Model, radius: float, traversal: str = "hashgrid", lower=None,
@@ -178,14 +180,14 @@ class NeighborSearch:
             cells.offsets = wp.zeros(2, dtype=wp.int32, device=device)
             cells.ids = wp.zeros(1, dtype=wp.int32, device=device)
             cells.x = wp.zeros(1, dtype=wp.vec3, device=device)
-        elif traversal == "cells":
+        elif traversal in ("cells", "tiles"):
             if lower is None:
-                raise ValueError("SPHConfig.neighbor_search='cells' needs a domain: a container shape "
+                raise ValueError(f"SPHConfig.neighbor_search={traversal!r} needs a domain: a container shape "
                                  "(sph:container) or SPHConfig.domain_lower/domain_upper")
             dims = np.maximum(np.ceil(np.asarray(lattice_extent, dtype=float) / radius).astype(int) + 1, 1)
             count = int(np.prod(dims))
             if count > MAX_CELLS:
-                raise ValueError(f"SPHConfig.neighbor_search='cells' would need {count} cells for this domain "
+                raise ValueError(f"SPHConfig.neighbor_search={traversal!r} would need {count} cells for this domain "
                                  f"(at most {MAX_CELLS}); use 'hashgrid' or 'sorted'")
             self.keys = wp.zeros(2 * n, dtype=wp.int32, device=device)  # radix sort needs twice the length
             self.sorted_ids = wp.zeros(2 * n, dtype=wp.int32, device=device)

@@ -72,15 +72,10 @@ from .params import ACTIVE, FluidParams, wall_support_accel
 from .particles import FluidParticles, NeighborList, ParticleView, WallTerms, fluid_at
 from .reorder import CellReorder
 from .smoothing import KERNEL_IDS, kernel_w
+from .tiles import CellTasks, density_tail, record_neighbor
 from .timestep import begin_step, choose_dt, reduce_speed
 from .viscosity import VISC_ARTIFICIAL, VISCOSITY_IDS, artificial_viscosity, xsph_term
 from .wall_friction import wall_shear_accel
-
-
-@wp.func
-def record_neighbor(ids: wp.array[wp.int32], n: int, i: int, count: int, capacity: int, j: int):
-    if count < capacity:
-        ids[count * n + i] = j
 
 
 @wp.kernel
@@ -101,7 +96,8 @@ def compute_density(
     """Density (fluid sum plus the boundary model's wall density), the wall terms, and the neighbour list the
     later passes of the substep read (``nb.ids[k * n + i]``, the k-th neighbour of particle i: its fluid
     particles of the same world within the support radius, in grid order); flags NaN, density blow-up and a
-    full list."""
+    full list. One thread per particle; ``"tiles"`` runs :func:`~sphere_newton.sph.tiles.tiled_density`
+    instead, which shares :func:`~sphere_newton.sph.tiles.density_tail`."""
     tid = wp.tid()
     i = nb.order[tid]
     if not fluid_at(fp, i):
@@ -143,32 +139,7 @@ def compute_density(
             record_neighbor(nb.ids, n, i, count, cap, j)
             count += 1
             rho += fp.mass[j] * kernel_w(wp.sqrt(r2), params.h, params.kernel)
-    nb.count[i] = wp.min(count, params.max_neighbors)
-    if count > params.max_neighbors:
-        flag_divergence(status, stats, S_NEIGHBORS, float(count))
-    rho0 = fp.rest_density[i]
-    grad = wp.vec3(0.0)
-    support = wp.vec3(0.0)
-    flux = float(0.0)
-    if params.wall_density != 0:
-        gamma, gv, d_min, n_min, sup, k_min, fl = sample_colliders(colliders, body_q, body_qd, xi, w, params.h,
-                                                                   gravity[wp.max(w, 0)])
-        rho += rho0 * gamma
-        grad = gv
-        support = sup
-        flux = fl
-    fp.density[i] = rho
-    walls.grad[i] = grad
-    walls.support[i] = support
-    walls.flux[i] = flux
-    ratio = rho / rho0
-    stripe_max(stats, F_RHO_MAX, tid, ratio)
-    stripe_add(stats, F_COUNT, tid, 1.0)
-    stripe_add(stats, F_ERR_SUM_DENSITY, tid, wp.max(ratio - 1.0, 0.0))
-    if not wp.isfinite(rho):
-        flag_divergence(status, stats, S_NAN, rho)
-    elif ratio > params.max_density_ratio:
-        flag_divergence(status, stats, S_DENSITY, ratio)
+    density_tail(params, colliders, body_q, body_qd, fp, nb, walls, gravity, status, stats, i, tid, rho, count)
 
 
 @wp.kernel
@@ -560,7 +531,9 @@ class SolverSPH(SolverBase, CouplingInterface):
         shift, lattice = NeighborSearch.world_lattice(model, extent, h)
         p.grid_shift = wp.vec3(*shift)
         p.grid_lattice = lattice
-        p.traversal = TRAVERSAL_CELLS if config.neighbor_search == "cells" else TRAVERSAL_HASHGRID
+        # "tiles" sorts by cell as "cells" does; only its density pass differs (tiles.py)
+        cells = config.neighbor_search in ("cells", "tiles")
+        p.traversal = TRAVERSAL_CELLS if cells else TRAVERSAL_HASHGRID
         if config.max_neighbors is not None:
             p.max_neighbors = config.max_neighbors
         else:
@@ -568,11 +541,12 @@ class SolverSPH(SolverBase, CouplingInterface):
         self.params = p
 
         m = max(n, 1)
-        traversal = "cells" if config.neighbor_search == "cells" else "hashgrid"
+        traversal = config.neighbor_search if cells else "hashgrid"
         self.neighbors = NeighborSearch(
             model, h, traversal, lower=None if self.domain is None else self.domain[0],
             lattice_extent=np.asarray(shift) * lattice,
         )
+        self.cell_tasks = CellTasks(self.neighbors) if traversal == "tiles" else None
         self._probe_search = None  # a HashGrid for sample(), made on first use
         # the density pass's neighbour list, neighbour k of particle i at [k * n + i] (coalesced over i)
         self.neighbor_list = NeighborList()
@@ -710,12 +684,7 @@ class SolverSPH(SolverBase, CouplingInterface):
         tag = self.neighbors.build(p, view.x, view.flags, view.rest_density, view.world)
         view = ParticleView(view.x, view.v, view.density, view.pressure, view.mass, view.flags, view.world,
                             view.rest_density, carried=view.carried, tag=tag)
-        wp.launch(
-            compute_density, dim=n,
-            inputs=[p, self.colliders, body_q, self.body_qd, self.neighbors.grid_id, self.neighbors.cells,
-                    view.fluid(), self.neighbor_list, self.walls, model.gravity, self.status, self.stats],
-            device=device,
-        )
+        self._density_pass(view, body_q)
         method.prepare(view, body_q)
         method.forces(view, body_q)
         accel_p, v_final = method.solve(view, body_q)
@@ -740,6 +709,18 @@ class SolverSPH(SolverBase, CouplingInterface):
         )
         for hook in self.substep_hooks:
             hook.after_advance(self, view, body_q)
+
+    def _density_pass(self, view: ParticleView, body_q: wp.array) -> None:
+        """Densities, wall terms and the neighbour list of ``view`` (the neighbour search built on it): one
+        thread per particle, or with ``"tiles"`` one block per cell task (tiles.py)."""
+        model = self.model
+        inputs = [self.params, self.colliders, body_q, self.body_qd]
+        rest = [view.fluid(), self.neighbor_list, self.walls, model.gravity, self.status, self.stats]
+        if self.cell_tasks is not None:
+            self.cell_tasks.density(*inputs, *rest)
+        else:
+            wp.launch(compute_density, dim=model.particle_count,
+                      inputs=[*inputs, self.neighbors.grid_id, self.neighbors.cells, *rest], device=model.device)
 
     # ------------------------------------------------------------------ shared steps for the methods
     def nonpressure_forces(self, view: ParticleView, wall_support: bool = False) -> None:
@@ -912,12 +893,7 @@ class SolverSPH(SolverBase, CouplingInterface):
         tag = self.neighbors.build(self.params, view.x, view.flags, view.rest_density, view.world)
         view = ParticleView(view.x, view.v, view.density, view.pressure, view.mass, view.flags, view.world,
                             view.rest_density, carried=view.carried, tag=tag)
-        wp.launch(
-            compute_density, dim=n,
-            inputs=[self.params, self.colliders, body_q, self.body_qd, self.neighbors.grid_id, self.neighbors.cells,
-                    view.fluid(), self.neighbor_list, self.walls, model.gravity, self.status, self.stats],
-            device=model.device,
-        )
+        self._density_pass(view, body_q)
         self.method.equation_of_state(view)
         if self.reorder is not None:
             self.reorder.scatter(self._state_view(state), n)
