@@ -45,7 +45,7 @@ def test_fluid_falls_and_stays_in_container():
     assert d["substeps"] >= 1
 
 
-@pytest.mark.parametrize("variant", ["hashgrid", "cells"])
+@pytest.mark.parametrize("variant", ["hashgrid", "cells", "tiles"])
 def test_two_worlds_match_single_world_runs(variant):
     vels = [(0.0, 0.0, 0.0), (0.8, 0.0, -0.5)]
     both = _tank_builder(worlds=2, velocities=vels).finalize(device="cpu")
@@ -205,13 +205,13 @@ def test_unrolled_captured_step_equals_unrolled_step():
 @pytest.mark.parametrize("method", ["wcsph", "pcisph", "dfsph", "iisph"])
 def test_neighbor_search_variants_agree(method):
     runs = {}
-    for variant in ("hashgrid", "sorted", "cells"):
+    for variant in ("hashgrid", "sorted", "cells", "tiles"):
         scene = make_scene("dambreak", particles=512, method=method, device="cpu", neighbor_search=variant)
         for _ in range(4):
             scene.stepper.step()
         runs[variant] = (scene.state.particle_q.numpy(), scene.state.sph.density.numpy(), scene.fluid.diagnostics())
     x0, rho0, d0 = runs["hashgrid"]
-    for variant in ("sorted", "cells"):
+    for variant in ("sorted", "cells", "tiles"):
         x1, rho1, d1 = runs[variant]
         np.testing.assert_allclose(x1, x0, atol=1e-5)  # the same particles, in the user's order
         np.testing.assert_allclose(rho1, rho0, rtol=1e-4)
