@@ -2,7 +2,8 @@
 # One GPU call for everything (issue 18): every speed figure of docs/performance.md in one 10-minute call, the
 # most important first, each part under its own `timeout` (and all of them under one wall budget, TOTAL), each
 # result kept as soon as it exists. Parts, in order:
-#   cube_wcsph, cube_dfsph, cube_pcisph  the 125k Cube, every neighbour variant, graph-captured, kernel profile
+#   cube_wcsph, cube_dfsph, cube_pcisph  the 125k Cube, every neighbour variant (hashgrid sorted cells tiles),
+#                                        graph-captured, kernel profile
 #   scaling_small, scaling_large         Cube WCSPH, best variant of cube_wcsph, 10k .. 8M particles
 #   long                                 Cube 125k WCSPH, best variant: up to 1e5 substeps, count and divergence
 #   spheric2                             SPHERIC Test 2 at the peers' dp = 0.01 m (675,400 fluid particles)
@@ -128,7 +129,7 @@ for name in $PARTS; do
   case $name in
     cube_wcsph|cube_dfsph|cube_pcisph)
       m=${name#cube_}; t=90; [ "$m" != wcsph ] && t=45
-      part "$name" $t $B --out "$WORK/$name" --methods "$m" --variants hashgrid sorted cells --particles $CUBE_N \
+      part "$name" $t $B --out "$WORK/$name" --methods "$m" --variants hashgrid sorted cells tiles --particles $CUBE_N \
         --frames $CUBE_FRAMES --warmup $WARMUP --profile ;;
     scaling_small)
       part "$name" 45 $B --out "$WORK/$name" --methods wcsph --variants "$(best_variant)" --particles $SMALL \

@@ -165,8 +165,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="stability: one count per case; accuracy: the resolutions of every case; convergence: "
                             "the resolutions (default: 512 1152 2048 4608 8192 on the CPU, 8192-131072 on a GPU).")
     bench.add_argument("--scenes", nargs="+", default=["cube"], help="performance: scenes (default: cube).")
-    bench.add_argument("--variants", nargs="+", default=["hashgrid", "sorted", "cells"],
-                       help="performance: neighbour searches (SPHConfig.neighbor_search).")
+    bench.add_argument("--variants", nargs="+", default=["hashgrid", "sorted", "cells", "tiles"],
+                       help="performance: neighbour searches (SPHConfig.neighbor_search: hashgrid, sorted, cells, "
+                            "tiles).")
     bench.add_argument("--profile", action="store_true", help="performance: also time each kernel (CUDA).")
     bench.add_argument("--frames", type=_positive_int, default=30, help="performance: timed frames per run.")
     bench.add_argument("--warmup", type=_positive_int, default=5,

@@ -9,11 +9,12 @@ import warp as wp
 import newton
 from sphere_newton import SolverSPH, SPHConfig
 from sphere_newton.scene import add_box_container, add_fluid_block, make_scene
-from sphere_newton.sph.tiles import resolved_block_dim
 
 
-def _dambreak(variant, method, steps=4, particles=512):
+def _dambreak(variant, method, steps=4, particles=512, width=None):
     scene = make_scene("dambreak", particles=particles, method=method, device="cpu", neighbor_search=variant)
+    if width is not None:
+        scene.fluid.cell_tasks.width = width
     for _ in range(steps):
         scene.stepper.step()
     return scene.state.particle_q.numpy(), scene.state.sph.density.numpy(), scene.fluid.diagnostics()
@@ -29,6 +30,14 @@ def test_tiles_equals_cells_bit_for_bit(method):
     assert d1["substeps_total"] > 4  # it stepped
 
 
+def test_tiles_narrow_tasks_equal_cells():
+    # tasks of 3 particles: most cells span several tasks (blocks)
+    x0, rho0, _ = _dambreak("cells", "wcsph", steps=2)
+    x1, rho1, _ = _dambreak("tiles", "wcsph", steps=2, width=3)
+    np.testing.assert_array_equal(x1, x0)
+    np.testing.assert_array_equal(rho1, rho0)
+
+
 def test_tiles_matches_hashgrid():
     x0, rho0, d0 = _dambreak("hashgrid", "wcsph")
     x1, rho1, d1 = _dambreak("tiles", "wcsph")
@@ -38,14 +47,14 @@ def test_tiles_matches_hashgrid():
 
 
 def test_tiles_with_cooperative_cpu_blocks_equals_cells():
-    # Warp's experimental CPU fibers give each block its 32 lanes: the path a GPU takes, lanes sharing the
-    # staged tiles (without it a CPU block has one lane)
+    # Warp's experimental CPU fibers give each block its lanes, as a GPU does: 4 lanes share the staged tiles,
+    # each owning every 4th particle of its task (without the option a CPU block has one lane)
     x0, rho0, _ = _dambreak("cells", "wcsph", steps=2)
     previous = wp.config.enable_cpu_blocks
     wp.config.enable_cpu_blocks = True
     try:
         scene = make_scene("dambreak", particles=512, method="wcsph", device="cpu", neighbor_search="tiles")
-        assert scene.fluid.cell_tasks.block == 32
+        scene.fluid.cell_tasks.block_dim = 4
         for _ in range(2):
             scene.stepper.step()
         x1, rho1 = scene.state.particle_q.numpy(), scene.state.sph.density.numpy()
@@ -94,7 +103,7 @@ def test_task_list_covers_every_cell_in_block_chunks():
     model = _tanks(1, [(0.0, 0.0, 0.0)])
     solver = SolverSPH(model, neighbor_search="tiles")
     tasks = solver.cell_tasks
-    tasks.block = 4  # tasks narrower than a cell's particles (about 8 at h = 2 l): several per cell
+    tasks.width = 4  # tasks narrower than a cell's particles (about 8 at h = 2 l): several per cell
     nbs = solver.neighbors
     nbs.build(solver.params, model.particle_q, model.particle_flags, solver.rest_density, model.particle_world)
     tasks.build()
@@ -110,17 +119,6 @@ def test_task_list_covers_every_cell_in_block_chunks():
     assert count == expected
 
 
-def test_resolved_block_dim_on_cpu():
-    previous = wp.config.enable_cpu_blocks
-    try:
-        wp.config.enable_cpu_blocks = False
-        assert resolved_block_dim("cpu", 32) == 1
-        wp.config.enable_cpu_blocks = True
-        assert resolved_block_dim("cpu", 32) == 32
-    finally:
-        wp.config.enable_cpu_blocks = previous
-
-
 def test_bad_neighbor_search_names_the_field():
     with pytest.raises(ValueError, match="neighbor_search"):
         SPHConfig(neighbor_search="tile")
@@ -133,3 +131,33 @@ def test_tiles_needs_a_domain():
     model = b.finalize(device="cpu")
     with pytest.raises(ValueError, match="neighbor_search='tiles' needs a domain"):
         SolverSPH(model, neighbor_search="tiles", speed_of_sound=20.0)
+
+
+def test_tiles_captured_step():
+    runs = {}
+    for variant, capture in (("cells", True), ("tiles", True), ("tiles", False)):
+        scene = make_scene("hydrostatic", particles=256, method="wcsph", device="cpu", capture=capture,
+                           neighbor_search=variant)
+        for _ in range(3):
+            scene.stepper.step()
+        if capture:
+            assert scene.stepper.graph is not None
+        runs[variant, capture] = scene.state.particle_q.numpy()
+    np.testing.assert_array_equal(runs["tiles", True], runs["cells", True])
+    np.testing.assert_allclose(runs["tiles", True], runs["tiles", False], atol=1e-6)
+
+
+def test_tiles_skips_inactive_particles_as_cells_does():
+    runs = {}
+    for variant in ("cells", "tiles"):
+        model = _tanks(1, [(0.3, 0.0, 0.0)])
+        flags = model.particle_flags.numpy()
+        flags[::7] = 0  # every 7th particle inactive: sorted past the last cell, a task of its own
+        model.particle_flags.assign(flags)
+        x_start = model.particle_q.numpy()
+        solver, state = _run(model, 4, neighbor_search=variant)
+        inactive = len(flags[::7])  # last in the step's cell order, with empty neighbour lists
+        assert solver.neighbor_list.count.numpy()[-inactive:].max() == 0
+        runs[variant] = state.particle_q.numpy()
+        np.testing.assert_array_equal(runs[variant][::7], x_start[::7])
+    np.testing.assert_array_equal(runs["tiles"], runs["cells"])

@@ -146,9 +146,9 @@ def roofline(card: str, particles: int, method: str) -> dict:
             "floor_steps_per_second": 1.0 / floor if floor else None}
 
 
-def run_performance(scenes=("cube",), methods=("wcsph",), variants=("hashgrid", "sorted"), particles=(125_000,),
-                    device: str | None = None, frames: int = 30, profile: bool = False, command: str = "",
-                    progress=None, warmup: int = 5, frame_dt: float | None = None) -> list[dict]:
+def run_performance(scenes=("cube",), methods=("wcsph",), variants=("hashgrid", "sorted", "cells", "tiles"),
+                    particles=(125_000,), device: str | None = None, frames: int = 30, profile: bool = False,
+                    command: str = "", progress=None, warmup: int = 5, frame_dt: float | None = None) -> list[dict]:
     """Every scene x method x variant x particle count, graph-captured (every shipped scene can be; a stepper
     that refuses capture runs uncaptured and its record says so: ``captured`` False, ``capture_refused``); one
     record each (see the module doc)."""

@@ -3,24 +3,23 @@
 
 The particles are sorted by cell exactly as for ``"cells"`` (:class:`~sphere_newton.sph.neighbors.NeighborSearch`:
 radix sort of the cell keys, prefix sum of the cell counts, sorted positions). On that structure a *task* is a
-run of at most ``block`` consecutive sorted particles of one cell (a cell with more particles than a block holds
-gets several tasks). :class:`CellTasks` lists them (a mark per sorted particle, a prefix sum, a scatter, all on
-the device, so a captured step rebuilds them), and :func:`tiled_density` runs one block per task
-(``wp.launch_tiled``): lane ``l`` owns sorted particle ``start + l``, and the whole block walks the 9 rows of 3
-cells around its cell, staging each row's candidates in chunks of :data:`TILE` through shared memory (positions
-and sorted ids with ``wp.tile_load``, masses and grid tags gathered with ``wp.tile_load_indexed``); every lane
-then tests its own particle against the staged chunk. The rest of the density pass (the boundary model's wall
-terms, the stores, the statistics) is :func:`density_tail`, which ``compute_density`` shares.
+run of at most :data:`TASK_WIDTH` consecutive sorted particles of one cell (a fuller cell gets several tasks).
+:class:`CellTasks` lists them (a mark per sorted particle, a prefix sum, a scatter: all on the device, so a
+captured step rebuilds them), and :func:`tiled_density` runs one block per task (``wp.launch_tiled``): the
+block walks the 9 rows of 3 cells around its cell, stages each row's candidates in chunks of :data:`TILE`
+through shared memory (positions and sorted ids, ``wp.tile_load``), and every lane tests the task's particles
+it owns against the staged chunk, reading a candidate's mass and tag only once it is within the support
+radius. The rest of the density pass (the boundary model's wall terms, the stores, the statistics) is
+:func:`density_tail`, which ``compute_density`` shares.
 
 Candidates are visited in the order of ``"cells"``: rows 0..8, sorted index ascending, so the fluid density
 sums, the neighbour lists and everything after them are bit-identical on the CPU. The statistics stripe by
 sorted index as the per-particle launch does by thread.
 
-Block width: ``block`` lanes on CUDA (:data:`BLOCK_DIM`). On the CPU Warp runs one lane per block unless
-``wp.config.enable_cpu_blocks`` is set (then cooperative fibers give every block its ``block`` lanes);
-:func:`resolved_block_dim` mirrors that rule, so a task is never wider than its block. The kernel has a module
-of its own because Warp compiles a module once per block width: the solver's other kernels are not compiled a
-second time for this one.
+Lanes: a CUDA block gets :data:`BLOCK_DIM`; on the CPU Warp runs one lane per block (which then owns the whole
+task) unless ``wp.config.enable_cpu_blocks`` is set, when cooperative fibers give every block its lanes. The
+kernel has a module of its own because Warp compiles a module once per block width: the solver's other kernels
+are not compiled a second time for it.
 """
 
 from __future__ import annotations
@@ -37,8 +36,10 @@ from .smoothing import kernel_w
 
 TILE = wp.constant(32)
 """Candidates staged per shared-memory chunk (a row of 3 cells holds about 24 at h = 2 l)."""
+TASK_WIDTH = 32
+"""Sorted particles of one cell per task at most (about 8 in a cell at h = 2 l)."""
 BLOCK_DIM = 32
-"""Lanes per block (and sorted particles per task) on CUDA."""
+"""Lanes per block asked of ``wp.launch_tiled`` (what a CUDA block gets)."""
 
 
 @wp.func
@@ -124,6 +125,7 @@ def tiled_density(
     keys: wp.array[wp.int32],
     tasks: wp.array[wp.int32],
     scan: wp.array[wp.int32],
+    width: int,
     particles: int,
     fp: FluidParticles,
     nb: NeighborList,
@@ -133,64 +135,62 @@ def tiled_density(
     stats: wp.array[wp.float32],
 ):
     """``compute_density`` with one block per task (see the module): the same densities, wall terms and
-    neighbour list, the candidates of the block's 27 cells staged through shared memory."""
+    neighbour list, the candidates of the task's 27 cells staged through shared memory. Lane ``l`` of a
+    ``b``-lane block owns the task's particles ``start + l, start + l + b, ...``; their running sums wait in
+    ``fp.density`` / ``nb.count`` between staged chunks (float32 either way, so the sums are unchanged)."""
     task, lane = wp.tid()
     if task >= scan[particles - 1]:  # the whole block: more blocks are launched than there are tasks
         return
+    lanes = wp.block_dim()
     start = tasks[task]
     key = keys[start]
     cell_count = cells.dims[0] * cells.dims[1] * cells.dims[2]
     end = particles
     if key < cell_count:
         end = cells.offsets[key + 1]
-    end = wp.min(end, start + wp.block_dim())
-    k = start + lane
-    own = k < end
-    i = int(0)
-    if own:
-        i = cells.ids[k]
+    end = wp.min(end, start + width)
     if key == cell_count:  # the non-fluid particles, sorted past the last cell (the whole block)
-        if own:
-            nb.count[i] = 0
+        for k in range(start + lane, end, lanes):
+            nb.count[cells.ids[k]] = 0
         return
+    for k in range(start + lane, end, lanes):
+        i = cells.ids[k]
+        fp.density[i] = fp.mass[i] * kernel_w(0.0, params.h, params.kernel)
+        nb.count[i] = 0
     c = wp.vec3i(key % cells.dims[0], (key // cells.dims[0]) % cells.dims[1], key // (cells.dims[0] * cells.dims[1]))
-    xi = fp.x[i]
-    w = fp.world[i]
-    rho = fp.mass[i] * kernel_w(0.0, params.h, params.kernel)
     h2 = params.h * params.h
     n = nb.count.shape[0]
     cap = params.max_neighbors
-    count = int(0)
     for row in range(9):
         span = cell_row(cells, c, row)
         for base in range(span[0], span[1], TILE):
-            # cooperative: every lane of the block reaches these loads (the rows are the block's cell's)
+            # cooperative: every lane of the block reaches these loads (the rows are the task's cell's)
             tx = wp.tile_load(cells.x, shape=TILE, offset=base, storage="shared")
             tj = wp.tile_load(cells.ids, shape=TILE, offset=base, storage="shared")
-            tm = wp.tile_load_indexed(fp.mass, indices=tj, shape=(TILE,), offset=(0,), storage="shared")
-            tw = wp.tile_load_indexed(fp.world, indices=tj, shape=(TILE,), offset=(0,), storage="shared")
-            if own:
-                for q in range(wp.min(TILE, span[1] - base)):
+            staged = wp.min(TILE, span[1] - base)
+            for k in range(start + lane, end, lanes):
+                i = cells.ids[k]
+                xi = fp.x[i]
+                w = fp.world[i]
+                rho = fp.density[i]
+                count = nb.count[i]
+                for q in range(staged):
                     xij = xi - tx[q]
                     r2 = wp.dot(xij, xij)
                     if r2 >= h2:
                         continue
                     j = tj[q]
-                    if tw[q] != w or j == i:
+                    if fp.world[j] != w or j == i:
                         continue
                     record_neighbor(nb.ids, n, i, count, cap, j)
                     count += 1
-                    rho += tm[q] * kernel_w(wp.sqrt(r2), params.h, params.kernel)
-    if own:
-        density_tail(params, colliders, body_q, body_qd, fp, nb, walls, gravity, status, stats, i, k, rho, count)
-
-
-def resolved_block_dim(device, block: int) -> int:
-    """The lanes a ``block``-wide tiled launch gets on ``device``: ``block`` on CUDA; on the CPU 1 unless
-    ``wp.config.enable_cpu_blocks`` (Warp's own rule, ``wp.launch(block_dim=...)``)."""
-    if wp.get_device(device).is_cpu and not wp.config.enable_cpu_blocks:
-        return 1
-    return int(block)
+                    rho += fp.mass[j] * kernel_w(wp.sqrt(r2), params.h, params.kernel)
+                fp.density[i] = rho
+                nb.count[i] = count
+    for k in range(start + lane, end, lanes):
+        i = cells.ids[k]
+        density_tail(params, colliders, body_q, body_qd, fp, nb, walls, gravity, status, stats, i, k, fp.density[i],
+                     nb.count[i])
 
 
 class CellTasks:
@@ -199,14 +199,17 @@ class CellTasks:
     Args:
         neighbors: The :class:`~sphere_newton.sph.neighbors.NeighborSearch` (traversal ``"tiles"``) whose
             sorted keys, cell offsets and sorted arrays the tasks cover.
-        block: Lanes per block on CUDA (see :func:`resolved_block_dim` for the CPU).
+        width: Sorted particles per task at most (a cell with more gets several tasks).
+        block_dim: Lanes per block asked of ``wp.launch_tiled`` (on the CPU Warp gives 1 unless
+            ``wp.config.enable_cpu_blocks``); the kernel strides over the task's particles by the lanes it got.
     """
 
-    def __init__(self, neighbors, block: int = BLOCK_DIM):
+    def __init__(self, neighbors, width: int = TASK_WIDTH, block_dim: int = BLOCK_DIM):
         self.neighbors = neighbors
         device = neighbors.model.device
         n = max(neighbors.model.particle_count, 1)
-        self.block = resolved_block_dim(device, block)
+        self.width = int(width)
+        self.block_dim = int(block_dim)
         self.marks = wp.zeros(n, dtype=wp.int32, device=device)
         self.scan = wp.zeros(n, dtype=wp.int32, device=device)
         self.tasks = wp.zeros(n, dtype=wp.int32, device=device)
@@ -216,7 +219,7 @@ class CellTasks:
         nbs = self.neighbors
         n = nbs.model.particle_count
         device = nbs.model.device
-        wp.launch(mark_tasks, dim=n, inputs=[nbs.keys, nbs.offsets, self.block, self.marks], device=device)
+        wp.launch(mark_tasks, dim=n, inputs=[nbs.keys, nbs.offsets, self.width, self.marks], device=device)
         wp.utils.array_scan(self.marks, self.scan, inclusive=True)
         wp.launch(write_tasks, dim=n, inputs=[self.marks, self.scan, self.tasks], device=device)
 
@@ -229,8 +232,8 @@ class CellTasks:
         nbs = self.neighbors
         n = nbs.model.particle_count
         wp.launch_tiled(
-            tiled_density, dim=[n], block_dim=self.block,
-            inputs=[params, colliders, body_q, body_qd, nbs.cells, nbs.keys, self.tasks, self.scan, n, fp, nb, walls,
-                    gravity, status, stats],
+            tiled_density, dim=[n], block_dim=self.block_dim,
+            inputs=[params, colliders, body_q, body_qd, nbs.cells, nbs.keys, self.tasks, self.scan, self.width, n,
+                    fp, nb, walls, gravity, status, stats],
             device=nbs.model.device,
         )
