@@ -20,7 +20,7 @@ def _dambreak(variant, method, steps=4, particles=512, width=None):
     return scene.state.particle_q.numpy(), scene.state.sph.density.numpy(), scene.fluid.diagnostics()
 
 
-@pytest.mark.parametrize("method", ["wcsph", "dfsph", "pcisph"])
+@pytest.mark.parametrize("method", ["wcsph", "dfsph", "pcisph", "iisph"])
 def test_tiles_equals_cells_bit_for_bit(method):
     x0, rho0, d0 = _dambreak("cells", method)
     x1, rho1, d1 = _dambreak("tiles", method)
