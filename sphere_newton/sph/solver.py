@@ -62,7 +62,6 @@ from .diagnostics import (
     flag_divergence,
     fold_host,
     launch_fold,
-    stripe_add,
     stripe_max,
     vec_finite,
 )
