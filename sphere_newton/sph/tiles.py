@@ -100,11 +100,11 @@ def density_tail(
 
 
 @wp.kernel
-def mark_tasks(keys: wp.array[wp.int32], offsets: wp.array[wp.int32], block: int, marks: wp.array[wp.int32]):
-    """1 where sorted particle ``k`` starts a task: the first of its cell, or ``block`` after a task start."""
+def mark_tasks(keys: wp.array[wp.int32], offsets: wp.array[wp.int32], width: int, marks: wp.array[wp.int32]):
+    """1 where sorted particle ``k`` starts a task: the first of its cell, or ``width`` after a task start."""
     k = wp.tid()
     first = offsets[keys[k]]
-    marks[k] = wp.where((k - first) % block == 0, 1, 0)
+    marks[k] = wp.where((k - first) % width == 0, 1, 0)
 
 
 @wp.kernel
