@@ -128,7 +128,7 @@ B="python3 -m sphere_newton.cli bench performance --device $DEV"
 for name in $PARTS; do
   case $name in
     cube_wcsph|cube_dfsph|cube_pcisph)
-      m=${name#cube_}; t=90; [ "$m" != wcsph ] && t=45
+      m=${name#cube_}; t=115; [ "$m" != wcsph ] && t=60  # 4 variants
       part "$name" $t $B --out "$WORK/$name" --methods "$m" --variants hashgrid sorted cells tiles --particles $CUBE_N \
         --frames $CUBE_FRAMES --warmup $WARMUP --profile ;;
     scaling_small)
