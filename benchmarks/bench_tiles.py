@@ -3,10 +3,14 @@
 
 Each variant's scene is stepped ``--warmup`` frames, then its density pass (``compute_density``, or the
 tiled launch) is timed over ``--calls`` calls on the same neighbour build, and the build (with the task list for
-``tiles``) likewise; ``--repeats`` rounds, the variants alternating. The whole-step figures come from
+``tiles``) likewise; ``--repeats`` rounds, the variants alternating; ``--block-dims`` times ``tiles`` at each
+block width (lanes per block; the CPU honours them only with ``--cpu-blocks``). ``--check`` first steps the
+512-particle dam break 4 frames with each variant on the device and prints how far ``tiles`` and ``hashgrid``
+are from ``cells`` (bit-identical on the CPU; not yet run on a GPU). The whole-step figures come from
 ``sphere-newton bench performance --variants cells tiles``.
 
     python benchmarks/bench_tiles.py --device cpu --particles 8000
+    python benchmarks/bench_tiles.py --device cuda:0 --particles 125000 --check --block-dims 16 32 64
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import warp as wp
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -49,6 +54,24 @@ def time_pass(scene, calls: int) -> tuple[float, float]:
     return 1e3 * density, 1e3 * build
 
 
+def check(device, methods=("wcsph", "dfsph")) -> None:
+    """Print how far ``tiles`` and ``hashgrid`` land from ``cells`` after 4 dam-break frames on ``device``."""
+    for method in methods:
+        runs = {}
+        for variant in ("cells", "tiles", "hashgrid"):
+            scene = make_scene("dambreak", particles=512, method=method, device=device, neighbor_search=variant)
+            for _ in range(4):
+                scene.stepper.step()
+            runs[variant] = scene.state.particle_q.numpy(), scene.state.sph.density.numpy()
+        x0, rho0 = runs["cells"]
+        for variant in ("tiles", "hashgrid"):
+            x, rho = runs[variant]
+            same = np.array_equal(x, x0) and np.array_equal(rho, rho0)
+            print(f"check {method} {variant} vs cells: bit-identical {same}, "
+                  f"max |dx| {np.abs(x - x0).max():.3g} m, max rel drho {(np.abs(rho - rho0) / rho0).max():.3g}",
+                  flush=True)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--device", default=None)
@@ -58,21 +81,29 @@ def main() -> None:
     p.add_argument("--warmup", type=int, default=2, help="frames stepped first")
     p.add_argument("--calls", type=int, default=20)
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--block-dims", type=int, nargs="+", default=[32], help="lanes per block for tiles")
+    p.add_argument("--cpu-blocks", action="store_true", help="wp.config.enable_cpu_blocks (CPU lanes as asked)")
+    p.add_argument("--check", action="store_true", help="first compare the variants on a small dam break")
     args = p.parse_args()
     wp.config.quiet = True
+    wp.config.enable_cpu_blocks = args.cpu_blocks
+    if args.check:
+        check(args.device)
     scenes = {}
-    for variant in ("cells", "tiles"):
+    for variant in ["cells", *(f"tiles/{b}" for b in args.block_dims)]:
         scene = make_scene(args.scene, particles=args.particles, method=args.method, device=args.device,
-                           neighbor_search=variant)
+                           neighbor_search=variant.split("/")[0])
+        if scene.fluid.cell_tasks is not None:
+            scene.fluid.cell_tasks.block_dim = int(variant.split("/")[1])
         for _ in range(args.warmup):
             scene.stepper.step()
         scenes[variant] = scene
     for rep in range(args.repeats):
         for variant, scene in scenes.items():
             density, build = time_pass(scene, args.calls)
-            print(f"{rep} {variant}: density pass {density:.2f} ms, build{' + tasks' if variant == 'tiles' else ''} "
-                  f"{build:.2f} ms ({scene.fluid.fluid_count} particles, {args.scene}, {args.device or 'default'})",
-                  flush=True)
+            tasks = " + tasks" if scene.fluid.cell_tasks is not None else ""
+            print(f"{rep} {variant}: density pass {density:.2f} ms, build{tasks} {build:.2f} ms "
+                  f"({scene.fluid.fluid_count} particles, {args.scene}, {args.device or 'default'})", flush=True)
 
 
 if __name__ == "__main__":
