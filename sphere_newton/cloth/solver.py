@@ -629,10 +629,12 @@ class SolverClothXPBD(SolverBase, CouplingInterface):
         control: newton.Control | None,
         contacts: newton.Contacts | None,
         dt: float,
+        substeps: int | None = None,
         **kwargs,
     ) -> None:
-        """Advance the cloth by exactly ``dt`` seconds (``config.substeps`` substeps) from ``state_in`` into
-        ``state_out``. Only cloth particles are read and written; no host synchronisation (capturable)."""
+        """Advance the cloth by exactly ``dt`` seconds (``substeps`` substeps, default ``config.substeps``) from
+        ``state_in`` into ``state_out``. Only cloth particles are read and written; no host synchronisation
+        (capturable)."""
         if self.cloth_count == 0:
             return
         model = self.model
@@ -645,17 +647,20 @@ class SolverClothXPBD(SolverBase, CouplingInterface):
             wp.launch(copy_particles, dim=nc, inputs=[ids, state_in.particle_q, state_in.particle_qd, x, v],
                       device=device)
         body_q = state_in.body_q if state_in.body_q is not None else self._no_bodies
-        h = float(dt) / cfg.substeps
+        n_sub = cfg.substeps if substeps is None else int(substeps)
+        if n_sub < 1:
+            raise ValueError(f"substeps must be a positive integer; got {substeps!r}")
+        h = float(dt) / n_sub
         inv_dt2 = 1.0 / (h * h)
         velocity_scale = float(np.exp(-cfg.damping * h))
         colliders = self.colliders
         dx = self.dx
         if self.fused_sweeps and self.grid is None:
             a = self._substep_args(x, v, body_q, h, inv_dt2, velocity_scale)
-            for _ in range(cfg.substeps):
+            for _ in range(n_sub):
                 wp.launch(substep_serial, dim=1, inputs=[self.constraints, self.constraint_count, a], device=device)
             return
-        for _ in range(cfg.substeps):
+        for _ in range(n_sub):
             wp.launch(predict_displacements, dim=nc,
                       inputs=[ids, self.inv_mass, model.particle_world, model.gravity, int(cfg.gravity),
                               velocity_scale, h, v, dx, self.push, self.clear], device=device)

@@ -129,6 +129,8 @@ class SceneStepper:
         self._rigid_out = None
         self.lockstep: LockStep | None = None
         """The lock-step piece count (fluid-cloth coupling only)."""
+        self.cloth_substeps = 0
+        """With lock-step: cloth substeps per coupled step, all of the same length whatever the piece count."""
         self.frame_substeps = 0
         """Fluid substeps of the last frame (one host read after it; 0 without fluid)."""
         self._substeps_seen = 0
@@ -137,6 +139,9 @@ class SceneStepper:
                 self.fluid_cloth = FluidClothCoupling(fluid, cloth, iterations=contact_iterations)
                 fluid.substep_hooks.append(self.fluid_cloth)
                 self.lockstep = LockStep(fluid, self.frame_dt / substeps)
+                # the cloth's substep is fixed for the run (see _simulate): config.substeps per piece of the
+                # first frame's count (the WCSPH bound, above what an incompressible fluid later asks for)
+                self.cloth_substeps = cloth.config.substeps * self.lockstep.pieces
                 if capture and model.device.is_cuda:
                     fluid.fixed_substeps = 1  # CUDA: one unrolled fluid substep per piece (no device loop)
             if rigid is not None and model.body_count:
@@ -168,9 +173,11 @@ class SceneStepper:
                 raise SimulationDivergedError(self.frame, "non-finite body poses (NaN/inf)", f"frame {self.frame}",
                                               ("nan",))
 
-    def _coupled_step(self, dt: float, stop: Callable[[], bool] | None = None) -> bool:
+    def _coupled_step(self, dt: float, stop: Callable[[], bool] | None = None,
+                      cloth_steps: tuple[int, float] | None = None) -> bool:
         """One coupled step of ``dt`` (the order in the class doc); with ``stop``, asked right after the fluid
-        stepped, True ends the step there (cloth, bodies and clocks not advanced) and returns False."""
+        stepped, True ends the step there (cloth, bodies and clocks not advanced) and returns False.
+        ``cloth_steps`` = (n, h): the cloth takes n substeps of h instead (lock-step, :meth:`_simulate`)."""
         state = self.state
         for e in self.emitters:
             e.emit_clock(self.model, state, self.world_time if e.worlds else self.clock, dt)
@@ -183,9 +190,14 @@ class SceneStepper:
         if self.cloth is not None:
             if self.fluid_cloth is not None:
                 self.fluid_cloth.before_cloth(state)
-            self.cloth.step(state, state, self.control, None, dt)
+            if cloth_steps is None:
+                self.cloth.step(state, state, self.control, None, dt)
+                cloth_dt = dt
+            else:
+                cloth_dt = cloth_steps[0] * cloth_steps[1]
+                self.cloth.step(state, state, self.control, None, cloth_dt, substeps=cloth_steps[0])
             if self.fluid_cloth is not None:
-                self.fluid_cloth.after_cloth(state, dt)
+                self.fluid_cloth.after_cloth(state, cloth_dt)
         if self.rigid is not None:
             if state.body_f is not None:
                 state.body_f.zero_()
@@ -289,12 +301,24 @@ class SceneStepper:
             return
         # lock-step: the cloth steps after every fluid substep (the cloth must move with the velocity the
         # contacts gave it before the fluid touches it again): equal pieces of about one CFL substep
+        # The cloth keeps one substep length, dt / cloth_substeps, whatever the piece count: an XPBD cloth with
+        # inextensible (zero-compliance) constraints and a fixed number of sweeps is as stiff as its substep is
+        # short (the sweeps' correction per substep, over h^2), so a piece count that rises while the cloth is
+        # loaded (the fluid speeds up, the CFL bound falls) would stiffen a stretched cloth and release more
+        # energy than loading it stored (docs/coupling.md). Piece k takes floor((k + 1) M / p) - floor(k M / p)
+        # substeps (M cloth substeps, p pieces per coupled step): the cloth is within one substep of the fluid
+        # and meets it exactly at the end of every coupled step. More pieces than M: one substep per piece.
         lock.step_dt = dt
         lock.begin_frame()
         h = lock.piece_dt
-        for _ in range(self.substeps * lock.pieces):
-            self._coupled_step(h)
-            lock.after_piece()
+        p = lock.pieces
+        m = max(self.cloth_substeps, p)
+        hc = dt / m
+        for _ in range(self.substeps):
+            for k in range(p):
+                n = (k + 1) * m // p - k * m // p
+                self._coupled_step(h, cloth_steps=(n, hc) if n > 0 else None)
+                lock.after_piece()
 
     @property
     def graph(self):
