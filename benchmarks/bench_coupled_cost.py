@@ -53,7 +53,10 @@ def build_sheet(particles: int, device, capture: bool, coupled: bool = True):
     model = b.finalize(device=device)
     fluid = SolverSPH(model, SPHConfig(method="dfsph"))
     cloth = SolverClothXPBD(model, ClothConfig(substeps=1, iterations=8)) if coupled else None
-    return model, fluid, SceneStepper(model, fluid=fluid, frame_dt=1.0 / 60.0, capture=capture, cloth=cloth)
+    # the inextensible sheet keeps one cloth substep length and its contacts give only the velocity that stops
+    # the approach: without them it gained 25% of its energy at 2000 particles (docs/coupling.md)
+    return model, fluid, SceneStepper(model, fluid=fluid, frame_dt=1.0 / 60.0, capture=capture, cloth=cloth,
+                                      fixed_cloth_substep=True, contact_approach_only=True)
 
 
 def make_run(name: str, particles: int, device, capture: bool, coupled: bool):

@@ -91,3 +91,46 @@ def test_cloth_draped_over_a_sphere_holds_the_bound():
     assert d["energy_start"] == pytest.approx(49 * 0.15 * 0.05**2 * 9.81 * 0.25, rel=1e-4)  # above the ground
     assert elastic > 0.0 and d["energy_kinetic"] > 0.0
     assert d["energy_max_gain"] < 0.01
+
+
+FRAMES_SHEET = 16
+
+
+def sheet_scene(particles: int, fixed: bool = True) -> SceneStepper:
+    """benchmarks/bench_coupled_cost.py's sheet: a 0.12 m block of water falls 5 cm onto a 12 x 12 cloth pinned
+    at its corners (inextensible, 8 sweeps, one substep a piece), in a 0.3 m box tank."""
+    from sphere_newton.scene import add_fluid_block
+    from sphere_newton.scene.colliders import add_box_container
+    from sphere_newton.sph import SolverSPH, SPHConfig
+
+    side = 0.12
+    spacing = side / max(2, round(particles ** (1.0 / 3.0)))
+    b = newton.ModelBuilder(up_axis=newton.Axis.Z)
+    SolverSPH.register_custom_attributes(b)
+    add_box_container(b, (0.0, 0.0, 0.2), (0.15, 0.15, 0.2))
+    add_fluid_block(b, (-0.5 * side, -0.5 * side, 0.2), (0.5 * side, 0.5 * side, 0.2 + side), spacing)
+    cells = 12
+    first = b.particle_count
+    b.add_cloth_grid(pos=wp.vec3(-0.12, -0.12, 0.15), rot=wp.quat_identity(), vel=wp.vec3(0.0), dim_x=cells,
+                     dim_y=cells, cell_x=0.24 / cells, cell_y=0.24 / cells, mass=2.0e-3, particle_radius=0.004)
+    for i in (first, first + cells, first + cells * (cells + 1), first + (cells + 1) ** 2 - 1):
+        b.particle_mass[i] = 0.0
+    model = b.finalize(device="cpu")
+    fluid = SolverSPH(model, SPHConfig(method="dfsph"))
+    cloth = SolverClothXPBD(model, ClothConfig(substeps=1, iterations=8))
+    return SceneStepper(model, fluid=fluid, frame_dt=1.0 / 60.0, cloth=cloth, fixed_cloth_substep=fixed,
+                        contact_approach_only=fixed)
+
+
+def test_water_on_a_pinned_sheet_holds_the_bound():
+    """The water presses the sheet down while the lock-step piece count rises (the fluid speeds up); the sheet
+    springs back. Its inextensible constraints, solved by a fixed number of sweeps, are as stiff as the cloth's
+    substep is short: with ``fixed_cloth_substep`` the cloth keeps one substep length whatever the piece count,
+    and with ``contact_approach_only`` a contact's position correction carries only the velocity that stops the
+    approach (docs/coupling.md). Before, it gained
+    energy on the rebound and threw the water out (SimulationDivergedError, 1000 particles, frame 12-13)."""
+    stepper = sheet_scene(1000)
+    for _ in range(FRAMES_SHEET):
+        stepper.step()  # raises SimulationDivergedError (kind "energy") above the default 1% bound
+    d = stepper.energy.diagnostics(stepper.state)
+    assert d["energy"] <= d["energy_start"] * 1.01

@@ -24,9 +24,12 @@ particle, docs/coupling.md). Restoring the side only moves it by the penetration
 it between them.
 (The last pass once projected each contact in full, not averaged: a vertex under several particles got the sum
 of their corrections and was thrown at up to 118 m/s; see docs/envs.md.) Velocities follow the position changes
-(``dv = dx / dt``). Crossings are counted as a diagnostic by an independent continuous test: particle and
-triangle both moving linearly over the substep (the cloth from before its last step), a crossing is a change
-of side whose crossing point lies inside the triangle.
+(``dv = dx / dt``), or with ``approach_only`` only by the part of a correction that stops the particle
+approaching the triangle (relative normal velocity brought to 0, never past it, the same multiplier on both
+sides: :func:`project_contact`), so a correction of a penetration the step did not make carries no velocity.
+Crossings are counted as a diagnostic by an independent continuous test: particle and triangle both moving
+linearly over the substep (the cloth from before its last step), a crossing is a change of side whose crossing
+point lies inside the triangle.
 """
 
 from __future__ import annotations
@@ -209,6 +212,8 @@ class ContactPass:
     count: wp.array[float]
     own_count: wp.array[float]
     delta: wp.array[wp.vec3]
+    delta_v: wp.array[wp.vec3]
+    """The cloth vertices' gathered velocity changes (the contacts' normal impulses)."""
     contacts: wp.array[wp.int32]
     crossings: wp.array[wp.int32]
     hit_tri: wp.array[wp.int32]
@@ -222,6 +227,8 @@ class ContactPass:
     finds no triangle in the grid's query (``cull``)."""
     cull: int
     dt: float
+    approach_only: int
+    """1: a correction's velocity only cancels the approach (:func:`project_contact`); 0: ``dv = dx / dt``."""
 
 
 @wp.func
@@ -313,13 +320,17 @@ def solve_particle(a: ContactPass, i: int, final: int):
     band = fluid_band(a.radius, i, a.thickness)
     wp_ = a.fluid_inv_mass[i]
     wp.atomic_add(a.contacts, 0, 1)
+    h = step_dt(a.substep_dt, a.dt)
     dxp = wp.vec3(0.0)
+    dvp = wp.vec3(0.0)
     if a.cull != 0 and own <= float(HIT_SLOTS):
         # the contacts count_particle found and kept, in the order it found them
         for s in range(int(own)):
             k = i * HIT_SLOTS + s
-            dxp = dxp + project_contact(a, a.tris[a.hit_tri[k]], a.hit_c[k], a.hit_n[k], a.hit_bc[k], wp_, own, band,
-                                        final)
+            dx, dv = project_contact(a, i, a.tris[a.hit_tri[k]], a.hit_c[k], a.hit_n[k], a.hit_bc[k], wp_, own, band,
+                                     final, h)
+            dxp = dxp + dx
+            dvp = dvp + dv
     else:
         x = a.x
         x_ref = a.x_ref
@@ -338,15 +349,25 @@ def solve_particle(a: ContactPass, i: int, final: int):
                 continue
             if final != 0 and C + band >= SIDE_MARGIN * band:  # a side pass: only particles behind or at the margin
                 continue
-            dxp = dxp + project_contact(a, f, C, ns, bc, wp_, own, band, final)
+            dx, dv = project_contact(a, i, f, C, ns, bc, wp_, own, band, final, h)
+            dxp = dxp + dx
+            dvp = dvp + dv
     a.x[i] = xn + dxp
-    a.v[i] = a.v[i] + dxp / step_dt(a.substep_dt, a.dt)
+    a.v[i] = a.v[i] + dvp
 
 
 @wp.func
-def project_contact(a: ContactPass, f: wp.vec3i, C: float, ns: wp.vec3, bc: wp.vec3, wp_: float, own: float,
-                    band: float, final: int) -> wp.vec3:
-    """One contact's projection: the vertex corrections gathered in ``a.delta``; returns the particle's."""
+def project_contact(a: ContactPass, i: int, f: wp.vec3i, C: float, ns: wp.vec3, bc: wp.vec3, wp_: float, own: float,
+                    band: float, final: int, h: float):
+    """One contact's projection: the vertex corrections gathered in ``a.delta`` (positions) and ``a.delta_v``
+    (velocities); returns the particle's (position, velocity) changes.
+
+    The positions move by the full projection; with ``a.approach_only`` the velocities only by the part of it
+    that stops the particle approaching the triangle (their relative normal velocity, particle minus the
+    triangle's at the contact point, brought up to 0, not beyond), the same multiplier on both sides, so momentum stays exact. A position
+    correction of a penetration the motion over this step did not make (a particle pressed into a loaded cloth,
+    a triangle swept over it) carries no velocity: converted at ``dx / dt`` it threw particles out at tens of
+    m/s (docs/coupling.md, the sheet scene)."""
     if final != 0:  # a side pass: restore the side, to the margin only
         C = C + band - SIDE_MARGIN * band
     w0 = a.cloth_inv_mass[f[0]]
@@ -354,23 +375,38 @@ def project_contact(a: ContactPass, f: wp.vec3i, C: float, ns: wp.vec3, bc: wp.v
     w2 = a.cloth_inv_mass[f[2]]
     denom = wp_ + w0 * bc[0] * bc[0] + w1 * bc[1] * bc[1] + w2 * bc[2] * bc[2]
     if denom <= 0.0:
-        return wp.vec3(0.0)
+        return wp.vec3(0.0), wp.vec3(0.0)
     count = a.count
     share = wp.max(wp.max(own, count[f[0]]), wp.max(count[f[1]], count[f[2]]))
     lam = -C / denom / share
     wp.atomic_add(a.delta, f[0], ns * (-w0 * bc[0] * lam))
     wp.atomic_add(a.delta, f[1], ns * (-w1 * bc[1] * lam))
     wp.atomic_add(a.delta, f[2], ns * (-w2 * bc[2] * lam))
-    return ns * (wp_ * lam)
+    v = a.v
+    vc = v[f[0]] * bc[0] + v[f[1]] * bc[1] + v[f[2]] * bc[2]
+    vn = wp.dot(v[i] - vc, ns)  # < 0: approaching
+    # the velocity multiplier [kg m/s]: what cancels the approach, shared like the position's, at most the
+    # position's own (lam / h, the dx / dt rule) and of its sign
+    mu = float(0.0)
+    if lam > 0.0:
+        mu = wp.min(lam / h, wp.max(-vn, 0.0) / denom / share)
+    elif lam < 0.0:
+        mu = wp.max(lam / h, wp.min(-vn, 0.0) / denom / share)
+    if a.approach_only == 0:
+        mu = lam / h  # every position correction as velocity (dx / dt)
+    wp.atomic_add(a.delta_v, f[0], ns * (-w0 * bc[0] * mu))
+    wp.atomic_add(a.delta_v, f[1], ns * (-w1 * bc[1] * mu))
+    wp.atomic_add(a.delta_v, f[2], ns * (-w2 * bc[2] * mu))
+    return ns * (wp_ * lam), ns * (wp_ * mu)
 
 
 @wp.func
 def apply_vertex(a: ContactPass, i: int):
     """Move cloth vertex ``i`` by its gathered correction (velocity too) and clear its accumulators."""
-    d = a.delta[i]
-    a.x[i] = a.x[i] + d
-    a.v[i] = a.v[i] + d / step_dt(a.substep_dt, a.dt)
+    a.x[i] = a.x[i] + a.delta[i]
+    a.v[i] = a.v[i] + a.delta_v[i]
     a.delta[i] = wp.vec3(0.0)
+    a.delta_v[i] = wp.vec3(0.0)
     a.count[i] = 0.0
 
 
@@ -491,9 +527,14 @@ class FluidClothCoupling:
         side_passes: Side passes after them (>= 1): each restores the side of every particle behind a
             triangle's plane, to a small margin (``SIDE_MARGIN``).
         count_crossings: Run the crossing diagnostic (one extra kernel per contact pass).
+        approach_only: A correction's velocity only cancels the particle's approach to the triangle (relative
+            normal velocity to 0, never past it; momentum exact), positions still move by the whole projection.
+            False: velocities follow every position change (``dv = dx / dt``), which throws a particle pressed
+            into a loaded cloth out at up to tens of m/s (docs/coupling.md, the sheet).
     """
 
-    def __init__(self, fluid, cloth, iterations: int = 3, side_passes: int = 3, count_crossings: bool = True):
+    def __init__(self, fluid, cloth, iterations: int = 3, side_passes: int = 3, count_crossings: bool = True,
+                 approach_only: bool = False):
         for name, value in (("iterations", iterations), ("side_passes", side_passes)):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be a positive integer; got {value!r}")
@@ -507,6 +548,7 @@ class FluidClothCoupling:
         self.iterations = iterations
         self.side_passes = side_passes
         self.count_crossings = count_crossings
+        self.approach_only = bool(approach_only)
         device = model.device
         n = max(model.particle_count, 1)
         self.tri_count = cloth.triangle_count
@@ -516,6 +558,7 @@ class FluidClothCoupling:
         self.count = wp.zeros(n, dtype=float, device=device)
         self.own_count = wp.zeros(n, dtype=float, device=device)  # contacts of each fluid particle
         self.delta = wp.zeros(n, dtype=wp.vec3, device=device)
+        self.delta_v = wp.zeros(n, dtype=wp.vec3, device=device)
         self.centroids = wp.zeros(max(self.tri_count, 1), dtype=wp.vec3, device=device)
         self.crossings_path = wp.zeros(3, dtype=wp.int32, device=device)  # count, last particle, its triangle
         self.contacts = wp.zeros(1, dtype=wp.int32, device=device)
@@ -610,6 +653,7 @@ class FluidClothCoupling:
         a.count = self.count
         a.own_count = self.own_count
         a.delta = self.delta
+        a.delta_v = self.delta_v
         a.contacts = self.contacts
         a.crossings = self.crossings_path
         a.bounds = self.bounds
@@ -618,6 +662,7 @@ class FluidClothCoupling:
         a.hit_n = self.hit_n
         a.hit_bc = self.hit_bc
         a.cull = 1 if self.serial else 0
+        a.approach_only = 1 if self.approach_only else 0
         a.dt = dt
         self._args = [*self._args[-7:], (key, a)]
         return a

@@ -88,12 +88,18 @@ class SceneStepper:
         energy_bound: Largest rise of a world's energy over its start, as a fraction (0.01 = 1%), checked after
             every frame (:class:`~sphere_newton.coupling.energy.EnergyCheck`, :attr:`energy`; None or 0: off; off
             by itself with emitters or driven joints).
+        fixed_cloth_substep: With lock-step, the cloth keeps one substep length (``config.substeps`` per piece
+            of the first frame's count) whatever the piece count: an inextensible cloth solved by a fixed number
+            of sweeps is as stiff as its substep is short, and a piece count rising while it is loaded released
+            more energy than loading stored (docs/coupling.md, the sheet). Off: ``config.substeps`` a piece.
+        contact_approach_only: :class:`FluidClothCoupling`'s ``approach_only``.
     """
 
     def __init__(self, model: newton.Model, fluid=None, frame_dt: float = 1.0 / 60.0, capture: bool = False,
                  substeps: int = 1, cloth=None, rigid=None, emitters=(), two_way: bool = True,
                  contact_iterations: int = 3, rigid_substeps: int = 1, world_clocks: bool = False,
-                 energy_bound: float | None = 0.01):
+                 energy_bound: float | None = 0.01, fixed_cloth_substep: bool = False,
+                 contact_approach_only: bool = False):
         if not frame_dt > 0.0:
             raise ValueError(f"frame_dt must be positive; got {frame_dt!r}")
         for name, value in (("substeps", substeps), ("rigid_substeps", rigid_substeps)):
@@ -136,12 +142,14 @@ class SceneStepper:
         self._substeps_seen = 0
         if fluid is not None and two_way:
             if cloth is not None and cloth.triangle_count:
-                self.fluid_cloth = FluidClothCoupling(fluid, cloth, iterations=contact_iterations)
+                self.fluid_cloth = FluidClothCoupling(fluid, cloth, iterations=contact_iterations,
+                                                      approach_only=contact_approach_only)
                 fluid.substep_hooks.append(self.fluid_cloth)
                 self.lockstep = LockStep(fluid, self.frame_dt / substeps)
-                # the cloth's substep is fixed for the run (see _simulate): config.substeps per piece of the
-                # first frame's count (the WCSPH bound, above what an incompressible fluid later asks for)
-                self.cloth_substeps = cloth.config.substeps * self.lockstep.pieces
+                if fixed_cloth_substep:
+                    # the cloth's substep is fixed for the run (see _simulate): config.substeps per piece of the
+                    # first frame's count (the WCSPH bound, above what an incompressible fluid later asks for)
+                    self.cloth_substeps = cloth.config.substeps * self.lockstep.pieces
                 if capture and model.device.is_cuda:
                     fluid.fixed_substeps = 1  # CUDA: one unrolled fluid substep per piece (no device loop)
             if rigid is not None and model.body_count:
@@ -301,7 +309,8 @@ class SceneStepper:
             return
         # lock-step: the cloth steps after every fluid substep (the cloth must move with the velocity the
         # contacts gave it before the fluid touches it again): equal pieces of about one CFL substep
-        # The cloth keeps one substep length, dt / cloth_substeps, whatever the piece count: an XPBD cloth with
+        # With fixed_cloth_substep the cloth keeps one substep length, dt / cloth_substeps, whatever the piece
+        # count: an XPBD cloth with
         # inextensible (zero-compliance) constraints and a fixed number of sweeps is as stiff as its substep is
         # short (the sweeps' correction per substep, over h^2), so a piece count that rises while the cloth is
         # loaded (the fluid speeds up, the CFL bound falls) would stiffen a stretched cloth and release more
@@ -312,12 +321,17 @@ class SceneStepper:
         lock.begin_frame()
         h = lock.piece_dt
         p = lock.pieces
+        if not self.cloth_substeps:
+            for _ in range(self.substeps * p):
+                self._coupled_step(h)
+                lock.after_piece()
+            return
         m = max(self.cloth_substeps, p)
         hc = dt / m
         for _ in range(self.substeps):
             for k in range(p):
                 n = (k + 1) * m // p - k * m // p
-                self._coupled_step(h, cloth_steps=(n, hc) if n > 0 else None)
+                self._coupled_step(h, cloth_steps=(n, hc))  # n >= 1: m >= p
                 lock.after_piece()
 
     @property
