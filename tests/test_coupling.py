@@ -76,15 +76,18 @@ def test_momentum_exchange_is_equal_and_opposite(method):
     assert stepper.fluid_cloth.crossings == 0
 
 
-def test_one_launch_resolve_equals_one_launch_per_pass():
+@pytest.mark.parametrize("approach_only", [False, True])
+def test_one_launch_resolve_equals_one_launch_per_pass(approach_only):
     """The CPU's one-thread contact resolve (its culls, its kept contacts, its early end) gives the positions
-    and contact counts of the launch-per-pass path (the CUDA one) on a blob thrown into a free cloth."""
+    and contact counts of the launch-per-pass path (the CUDA one) on a blob thrown into a free cloth (with
+    velocities following every correction, or only cancelling the approach)."""
     results = []
     for serial in (True, False):
         model = _free_flying_model()[0]
         fluid = SolverSPH(model, SPHConfig(method="dfsph", speed_of_sound=20.0))
         cloth = SolverClothXPBD(model, ClothConfig(damping=0.0, substeps=1, iterations=4))
-        stepper = SceneStepper(model, fluid=fluid, frame_dt=1.0 / 60.0, cloth=cloth)
+        stepper = SceneStepper(model, fluid=fluid, frame_dt=1.0 / 60.0, cloth=cloth,
+                               contact_approach_only=approach_only)
         stepper.fluid_cloth.serial = serial
         for _ in range(12):
             stepper.step()

@@ -364,10 +364,10 @@ def project_contact(a: ContactPass, i: int, f: wp.vec3i, C: float, ns: wp.vec3, 
 
     The positions move by the full projection; with ``a.approach_only`` the velocities only by the part of it
     that stops the particle approaching the triangle (their relative normal velocity, particle minus the
-    triangle's at the contact point, brought up to 0, not beyond), the same multiplier on both sides, so momentum stays exact. A position
-    correction of a penetration the motion over this step did not make (a particle pressed into a loaded cloth,
-    a triangle swept over it) carries no velocity: converted at ``dx / dt`` it threw particles out at tens of
-    m/s (docs/coupling.md, the sheet scene)."""
+    triangle's at the contact point, brought up to 0, not beyond), the same multiplier on both sides, so
+    momentum stays exact. A position correction of a penetration the motion over this step did not make (a
+    particle pressed into a loaded cloth, a triangle swept over it) carries no velocity: converted at
+    ``dx / dt`` it threw particles out at tens of m/s (docs/coupling.md, the sheet scene)."""
     if final != 0:  # a side pass: restore the side, to the margin only
         C = C + band - SIDE_MARGIN * band
     w0 = a.cloth_inv_mass[f[0]]
