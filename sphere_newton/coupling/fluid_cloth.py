@@ -353,7 +353,10 @@ def solve_particle(a: ContactPass, i: int, final: int):
             dxp = dxp + dx
             dvp = dvp + dv
     a.x[i] = xn + dxp
-    a.v[i] = a.v[i] + dvp
+    if a.approach_only != 0:
+        a.v[i] = a.v[i] + dvp
+    else:
+        a.v[i] = a.v[i] + dxp / h  # dx / dt, summed as before approach_only existed (the same bits)
 
 
 @wp.func
@@ -403,8 +406,12 @@ def project_contact(a: ContactPass, i: int, f: wp.vec3i, C: float, ns: wp.vec3, 
 @wp.func
 def apply_vertex(a: ContactPass, i: int):
     """Move cloth vertex ``i`` by its gathered correction (velocity too) and clear its accumulators."""
-    a.x[i] = a.x[i] + a.delta[i]
-    a.v[i] = a.v[i] + a.delta_v[i]
+    d = a.delta[i]
+    a.x[i] = a.x[i] + d
+    if a.approach_only != 0:
+        a.v[i] = a.v[i] + a.delta_v[i]
+    else:
+        a.v[i] = a.v[i] + d / step_dt(a.substep_dt, a.dt)  # dx / dt (the same bits as before approach_only)
     a.delta[i] = wp.vec3(0.0)
     a.delta_v[i] = wp.vec3(0.0)
     a.count[i] = 0.0
