@@ -34,7 +34,7 @@ from sphere_newton.sph.boundary import Colliders, collider_terms  # noqa: E402
 from sphere_newton.sph.config import SPHConfig  # noqa: E402
 from sphere_newton.sph.params import FluidParams, wall_support_accel  # noqa: E402
 from sphere_newton.sph.particles import FluidParticles, fluid_at  # noqa: E402
-from sphere_newton.sph.solver import SolverSPH  # noqa: E402
+from sphere_newton.sph.solver import SolverSPH, body_wall_accel  # noqa: E402
 from sphere_newton.validation.buoyancy import BOX_HALF_WIDTH, BOX_HEIGHT, TANK, TANK_HEIGHT  # noqa: E402
 from sphere_newton.validation.water_level import volume_level  # noqa: E402
 
@@ -75,9 +75,7 @@ def face_forces(
             wp.atomic_add(floor_out, 0, mi * a_p[2])
             wp.atomic_add(floor_out, 1, mi * a_s[2])
             continue
-        sup_n = wp.dot(sup, n) * n
-        a_p = -ki * rho0 * gv
-        a_s = wall_support_accel(p, rho, rho0, sup_n, g, params.h)
+        a_p, a_s = body_wall_accel(ki, rho0, gv, p, rho, sup, n, g, params.h)  # what the bodies get
         cls = int(2)
         if n[2] < -0.99:
             cls = 0

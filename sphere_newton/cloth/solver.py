@@ -19,6 +19,7 @@ import newton
 from newton.solvers import SolverBase
 from newton.solvers.experimental.coupled import CouplingInterface
 
+from ..launch_args import StructCache
 from .collision import (
     ClothColliders,
     apply_average,
@@ -466,7 +467,7 @@ class SolverClothXPBD(SolverBase, CouplingInterface):
         """The CPU's path: one launch per substep (its sweeps, all colours in order, its contacts and checks in
         one thread; one launch per sweep with self-collision, whose grid is built between launches) instead of
         a launch per colour and per contact pass."""
-        self._args = None
+        self._args = StructCache()  # the substep's struct per input set (launch_args)
         self._done = wp.zeros(1, dtype=wp.int32, device=device)
         self._residual = wp.zeros(1, dtype=float, device=device)
         self._stats = wp.zeros(3, dtype=wp.int32, device=device)
@@ -679,11 +680,11 @@ class SolverClothXPBD(SolverBase, CouplingInterface):
 
     def _substep_args(self, x: wp.array, v: wp.array, body_q: wp.array, h: float, inv_dt2: float,
                       velocity_scale: float) -> SubstepArgs:
-        key = (x, v, body_q, self.inv_mass, self._attach_particle, self.constraints, h)
-        cached = self._args
-        if cached is not None and all(p is q for p, q in zip(cached[0][:-1], key[:-1], strict=True)) \
-                and cached[0][-1] == h:
-            return cached[1]
+        key = (x, v, body_q, self.inv_mass, self._attach_particle, self.constraints, float(h))
+        return self._args.get(key, lambda: self._make_substep_args(x, v, body_q, h, inv_dt2, velocity_scale))
+
+    def _make_substep_args(self, x: wp.array, v: wp.array, body_q: wp.array, h: float, inv_dt2: float,
+                           velocity_scale: float) -> SubstepArgs:
         model = self.model
         cfg = self.config
         a = SubstepArgs()
@@ -722,7 +723,6 @@ class SolverClothXPBD(SolverBase, CouplingInterface):
         a.done = self._done
         a.stats = self._stats
         a.last_residual = self._last_residual
-        self._args = (key, a)  # a struct costs about 4 us a field to fill on the host
         return a
 
     def _solve(self, x: wp.array, dx: wp.array, body_q: wp.array, inv_dt2: float) -> None:

@@ -40,6 +40,7 @@ import warp as wp
 import newton
 
 from ..cloth.collision import closest_on_triangle
+from ..launch_args import StructCache
 from ..sph.diagnostics import diverged
 from ..sph.params import is_fluid
 
@@ -576,7 +577,7 @@ class FluidClothCoupling:
         self.hit_c = wp.zeros(slots, dtype=float, device=device)
         self.hit_n = wp.zeros(slots, dtype=wp.vec3, device=device)
         self.hit_bc = wp.zeros(slots, dtype=wp.vec3, device=device)
-        self._args: list = []
+        self._args = StructCache()  # the passes' struct per input set (launch_args)
         self.serial = device.is_cpu
         """One launch per resolve, every pass in one thread, particles far from the cloth's box skipped without
         a grid query, the passes after one that found no contact skipped (the CPU): the same results as a
@@ -630,9 +631,10 @@ class FluidClothCoupling:
         """The passes' arguments, kept for the arrays they were made for (a struct costs about 4 us a field to
         fill on the host, a host-stepped resolve 0.1 ms)."""
         key = (x, v, flags, rest_density, world, self.cloth.inv_mass, dt, self.serial)
-        for k, a in self._args:
-            if all(p is q or (isinstance(p, (float, bool)) and p == q) for p, q in zip(k, key, strict=True)):
-                return a
+        return self._args.get(key, lambda: self._make_pass_args(x, v, flags, rest_density, world, dt))
+
+    def _make_pass_args(self, x: wp.array, v: wp.array, flags: wp.array, rest_density: wp.array, world: wp.array,
+                        dt: float) -> ContactPass:
         model = self.model
         cloth = self.cloth
         solver = self.fluid
@@ -671,7 +673,6 @@ class FluidClothCoupling:
         a.cull = 1 if self.serial else 0
         a.approach_only = 1 if self.approach_only else 0
         a.dt = dt
-        self._args = [*self._args[-7:], (key, a)]
         return a
 
     def _resolve(self, x: wp.array, v: wp.array, flags: wp.array, rest_density: wp.array, world: wp.array,

@@ -303,6 +303,18 @@ def advance_position(
                 flag_divergence(status, stats, S_ESCAPED, float(lost))
 
 
+@wp.func
+def body_wall_accel(ki: float, rho0: float, gv: wp.vec3, p: float, rho: float, sup: wp.vec3, n: wp.vec3,
+                    g: wp.vec3, h: float):
+    """What a body's wall does to a fluid particle, as (pressure, hydrostatic) accelerations: the wall's pressure
+    acceleration ``-kappa_i rho0 grad gamma`` and the normal part of its hydrostatic term. A frictionless wall
+    takes only that normal part: the part along the wall (vertical on a side face) stands for the fluid's own
+    pressure gradient that the wall truncates from the kernel, carried by the fluid below, not by the wall (on a
+    floating box's sides it pulled the box down by a third of its weight at 0.02 m spacing)."""
+    sup_n = wp.dot(sup, n) * n
+    return -ki * rho0 * gv, wall_support_accel(p, rho, rho0, sup_n, g, h)
+
+
 @wp.kernel
 def accumulate_wall_reaction(
     params: FluidParams,
@@ -340,13 +352,8 @@ def accumulate_wall_reaction(
         gs, gv, d, n, sup = collider_terms(colliders, k, body_q, xi, params.h, g)
         if gs <= 0.0 and wp.length(sup) == 0.0:
             continue
-        # a frictionless wall takes only the normal part of the hydrostatic wall term: its part along the wall
-        # (vertical on a side face) stands for the fluid's own pressure gradient that the wall truncates from
-        # the kernel, carried by the fluid below, not by the wall (on a floating box's sides it pulled the box
-        # down by a third of its weight at 0.02 m spacing)
-        sup_n = wp.dot(sup, n) * n
-        a = -ki * rho0 * gv + wall_support_accel(p, rho, rho0, sup_n, g, params.h)
-        f = -mi * a  # force of particle i on the body
+        a_p, a_s = body_wall_accel(ki, rho0, gv, p, rho, sup, n, g, params.h)
+        f = -mi * (a_p + a_s)  # force of particle i on the body
         com = wp.transform_point(body_q[b], colliders.body_com[b])
         arm = (xi - d * n) - com
         wp.atomic_add(impulse, b, wp.spatial_vector(f * dt, wp.cross(arm, f) * dt))
