@@ -6,8 +6,8 @@ at equal particle count (the fluid, its emitters and colliders unchanged), host-
         --frames 20 --warmup 3 --out /tmp/coupled_cost.json
 
 ``sheet`` is a hand-authored coupled scene (a water block falling onto a cloth pinned at its corners in a
-box tank, :func:`build_sheet`). For each scene and each of ``coupled`` / ``fluid only`` it prints frames/s,
-fluid substeps per frame and lock-step pieces per frame; the ratio is fluid-only frames/s over coupled frames/s.
+box tank, :func:`sphere_newton.scene.sheet.build_sheet`). For each scene and each of ``coupled`` / ``fluid
+only`` it prints frames/s, fluid substeps per frame and lock-step pieces per frame; the ratio is fluid-only frames/s over coupled frames/s.
 The two runs of a pair step their frames in turn (each frame timed on its own), so the load of a shared machine
 falls on both alike.
 ``--breakdown`` times the parts of host-stepped coupled frames instead (ms per frame).
@@ -26,37 +26,10 @@ import warp as wp
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import newton  # noqa: E402
-from sphere_newton.cloth import ClothConfig, SolverClothXPBD  # noqa: E402
 from sphere_newton.coupling import SceneStepper  # noqa: E402
-from sphere_newton.scene import add_fluid_block, make_scene  # noqa: E402
-from sphere_newton.scene.colliders import add_box_container  # noqa: E402
-from sphere_newton.sph import SolverSPH, SPHConfig  # noqa: E402
-
-
-def build_sheet(particles: int, device, capture: bool, coupled: bool = True):
-    """A block of water (about ``particles``) falls 5 cm onto a 12 x 12 cloth pinned at its four corners, in a
-    0.3 m box tank. Returns (model, fluid, stepper)."""
-    side = 0.12
-    spacing = side / max(2, round(particles ** (1.0 / 3.0)))
-    b = newton.ModelBuilder(up_axis=newton.Axis.Z)
-    SolverSPH.register_custom_attributes(b)
-    add_box_container(b, (0.0, 0.0, 0.2), (0.15, 0.15, 0.2))
-    add_fluid_block(b, (-0.5 * side, -0.5 * side, 0.2), (0.5 * side, 0.5 * side, 0.2 + side), spacing)
-    cells = 12
-    cell = 0.24 / cells
-    first = b.particle_count
-    b.add_cloth_grid(pos=wp.vec3(-0.12, -0.12, 0.15), rot=wp.quat_identity(), vel=wp.vec3(0.0), dim_x=cells,
-                     dim_y=cells, cell_x=cell, cell_y=cell, mass=2.0e-3, particle_radius=0.004)
-    for i in (first, first + cells, first + cells * (cells + 1), first + (cells + 1) ** 2 - 1):
-        b.particle_mass[i] = 0.0  # pinned corners
-    model = b.finalize(device=device)
-    fluid = SolverSPH(model, SPHConfig(method="dfsph"))
-    cloth = SolverClothXPBD(model, ClothConfig(substeps=1, iterations=8)) if coupled else None
-    # the inextensible sheet keeps one cloth substep length and its contacts give only the velocity that stops
-    # the approach: without them it gained 25% of its energy at 2000 particles (docs/coupling.md)
-    return model, fluid, SceneStepper(model, fluid=fluid, frame_dt=1.0 / 60.0, capture=capture, cloth=cloth,
-                                      fixed_cloth_substep=True, contact_approach_only=True)
+from sphere_newton.scene import make_scene  # noqa: E402
+from sphere_newton.scene.sheet import build_sheet  # noqa: E402
+from sphere_newton.sph import SolverSPH  # noqa: E402
 
 
 def make_run(name: str, particles: int, device, capture: bool, coupled: bool):

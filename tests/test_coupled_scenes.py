@@ -52,9 +52,13 @@ def test_waterfall_emits_on_schedule_and_keeps_every_particle():
     assert x[:, 2].min() < 0.3  # the sheet has fallen past the ledge's top (0.5 m)
 
 
-def test_bunny_scene_runs_two_seconds_without_crossings_penetrations_or_losses():
+@pytest.mark.parametrize("approach_only", [False, True])
+def test_bunny_scene_runs_two_seconds_without_crossings_penetrations_or_losses(approach_only):
+    """Also with approach-only contact velocities, which left 2 crossings (frames 88 and 93) before the resolve's
+    repair pass: the side passes stopped short where the cloak folds or had just swept over a particle."""
     scene = make_scene("bunny", particles=600, device=DEVICE)
     assert scene.cloth is not None and scene.stepper.fluid_cloth is not None
+    scene.stepper.fluid_cloth.approach_only = approach_only
     frames = round(2.0 / scene.frame_dt)
     for _ in range(frames):
         scene.stepper.step()  # raises SimulationDivergedError on NaN or blow-up

@@ -188,6 +188,9 @@ def test_bad_values_raise_naming_the_field():
         FluidRigidCoupling(SolverSPH(model, SPHConfig(speed_of_sound=20.0, method="pcisph")))
     with pytest.raises(ValueError, match="substeps"):
         SceneStepper(model, fluid=fluid, substeps=0)
+    for bad in (-1, 2.5):
+        with pytest.raises(ValueError, match="fixed_cloth_substep"):
+            SceneStepper(model, fluid=fluid, fixed_cloth_substep=bad)
     b = newton.ModelBuilder()
     with pytest.raises(ValueError, match="velocity"):
         add_emitter(b, (0, 0, 0), (0, 0, 0), 0.01, 0.01, 1.0)

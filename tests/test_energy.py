@@ -97,29 +97,12 @@ FRAMES_SHEET = 16
 
 
 def sheet_scene(particles: int, fixed: bool = True) -> SceneStepper:
-    """benchmarks/bench_coupled_cost.py's sheet: a 0.12 m block of water falls 5 cm onto a 12 x 12 cloth pinned
-    at its corners (inextensible, 8 sweeps, one substep a piece), in a 0.3 m box tank."""
-    from sphere_newton.scene import add_fluid_block
-    from sphere_newton.scene.colliders import add_box_container
-    from sphere_newton.sph import SolverSPH, SPHConfig
+    """:func:`~sphere_newton.scene.sheet.build_sheet`: a 0.12 m block of water falls 5 cm onto a 12 x 12 cloth
+    pinned at its corners (inextensible, 8 sweeps), in a 0.3 m box tank; ``fixed``: with the two options that
+    hold its energy (24 cloth substeps a step, approach-only contacts), else with neither."""
+    from sphere_newton.scene.sheet import build_sheet
 
-    side = 0.12
-    spacing = side / max(2, round(particles ** (1.0 / 3.0)))
-    b = newton.ModelBuilder(up_axis=newton.Axis.Z)
-    SolverSPH.register_custom_attributes(b)
-    add_box_container(b, (0.0, 0.0, 0.2), (0.15, 0.15, 0.2))
-    add_fluid_block(b, (-0.5 * side, -0.5 * side, 0.2), (0.5 * side, 0.5 * side, 0.2 + side), spacing)
-    cells = 12
-    first = b.particle_count
-    b.add_cloth_grid(pos=wp.vec3(-0.12, -0.12, 0.15), rot=wp.quat_identity(), vel=wp.vec3(0.0), dim_x=cells,
-                     dim_y=cells, cell_x=0.24 / cells, cell_y=0.24 / cells, mass=2.0e-3, particle_radius=0.004)
-    for i in (first, first + cells, first + cells * (cells + 1), first + (cells + 1) ** 2 - 1):
-        b.particle_mass[i] = 0.0
-    model = b.finalize(device="cpu")
-    fluid = SolverSPH(model, SPHConfig(method="dfsph"))
-    cloth = SolverClothXPBD(model, ClothConfig(substeps=1, iterations=8))
-    return SceneStepper(model, fluid=fluid, frame_dt=1.0 / 60.0, cloth=cloth, fixed_cloth_substep=fixed,
-                        contact_approach_only=fixed)
+    return build_sheet(particles, "cpu", fixed_cloth_substep=24 if fixed else 0, contact_approach_only=fixed)[2]
 
 
 def test_water_on_a_pinned_sheet_holds_the_bound():
@@ -134,3 +117,29 @@ def test_water_on_a_pinned_sheet_holds_the_bound():
         stepper.step()  # raises SimulationDivergedError (kind "energy") above the default 1% bound
     d = stepper.energy.diagnostics(stepper.state)
     assert d["energy"] <= d["energy_start"] * 1.01
+
+
+def test_a_fixed_cloth_substep_count_is_kept_whatever_the_piece_count():
+    """``fixed_cloth_substep=M``: M cloth substeps a coupled step while the fluid takes fewer pieces, one a piece
+    when it takes more (the first frame, at the WCSPH bound)."""
+    stepper = sheet_scene(200)
+    cloth = stepper.cloth
+    cloth.iteration_stats()  # reset
+    seen = []
+    for _ in range(4):
+        pieces = stepper.lockstep.pieces
+        stepper.step()
+        substeps = cloth.iteration_stats()["substeps"]
+        seen.append((pieces, substeps))
+        assert substeps == max(stepper.cloth_substeps, pieces)
+    assert any(p > 24 for p, _ in seen) and any(p < 24 for p, _ in seen), seen  # both cases met
+
+
+def test_the_energy_error_of_a_stiffening_cloth_says_what_to_change():
+    """The sheet without a fixed cloth substep (and with dx/dt contacts, which also threw particles out) raises
+    the energy error, whose message names the two settings that hold it."""
+    stepper = sheet_scene(1000, fixed=False)
+    with pytest.raises(SimulationDivergedError, match="fixed_cloth_substep") as err:
+        for _ in range(FRAMES_SHEET):
+            stepper.step()
+    assert "energy" in err.value.kinds and "tolerance" in str(err.value)

@@ -198,6 +198,8 @@ class EnergyCheck:
                  inflow: str | None = None, count_elastic: bool = False):
         self.model = model
         self.cloth = cloth
+        self.hint = ""
+        """What the owner of the check suggests when it fires (added to the error's message; "" for none)."""
         if not isinstance(count_elastic, bool):
             raise ValueError(f"count_elastic must be True or False; got {count_elastic!r}")
         self.count_elastic = count_elastic
@@ -317,7 +319,8 @@ class EnergyCheck:
                           if e[k] or e0[k])
         raise SimulationDivergedError(
             frame, f"energy rose {gain:.2%} above its start, more than energy_bound = {self._bound:.2%}",
-            f"frame {frame}, world {w}: {e.sum():.6g} J against {e0.sum():.6g} J at the start; {parts}", ("energy",))
+            f"frame {frame}, world {w}: {e.sum():.6g} J against {e0.sum():.6g} J at the start; {parts}"
+            + (f". {self.hint}" if self.hint else ""), ("energy",))
 
     def diagnostics(self, state: newton.State | None = None) -> dict:
         """Energies summed over the worlds [J] (measured now when ``state`` is given, else those of the last

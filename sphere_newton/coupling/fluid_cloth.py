@@ -23,10 +23,15 @@ Bunny scene: a vertex moved 2 to 4 cm per pass, back and forth, until a triangle
 particle, docs/coupling.md). Restoring the side only moves it by the penetration plus the margin, which keeps
 it between them.
 (The last pass once projected each contact in full, not averaged: a vertex under several particles got the sum
-of their corrections and was thrown at up to 118 m/s; see docs/envs.md.) Velocities follow the position changes
-(``dv = dx / dt``), or with ``approach_only`` only by the part of a correction that stops the particle
-approaching the triangle (relative normal velocity brought to 0, never past it, the same multiplier on both
-sides: :func:`project_contact`), so a correction of a penetration the step did not make carries no velocity.
+of their corrections and was thrown at up to 118 m/s; see docs/envs.md.) Velocities change only by the part of
+a correction that stops the particle approaching the triangle (``approach_only``, the default: relative normal
+velocity brought to 0, never past it, the same multiplier on both sides, :func:`project_contact`), so a
+correction of a penetration the step did not make carries no velocity; ``approach_only=False`` keeps the
+earlier rule, velocities following the position changes (``dv = dx / dt``).
+A particle whose path still passes through a triangle after the side passes (they can stop short where the
+cloth folds, or has just swept over it) is put back on its side by a last *repair* pass that moves the particle
+alone, a margin in front of each such triangle in turn (:func:`repair_particle`): never more than a contact
+distance, and nothing at all in a resolve the side passes finished.
 Crossings are counted as a diagnostic by an independent continuous test: particle and triangle both moving
 linearly over the substep (the cloth from before its last step), a crossing is a change of side whose crossing
 point lies inside the triangle.
@@ -50,6 +55,15 @@ BARY_EPS = wp.constant(1.0e-4)
 # between particles on the two sides of the cloth
 SIDE_MARGIN = wp.constant(0.1)
 HIT_SLOTS = wp.constant(8)  # contacts per particle a count keeps for its solve (the CPU's one-thread resolve)
+# the CPU's one-thread resolve: its first pass records each particle's nearby centroids (up to CAND_SLOTS, within
+# CAND_SLACK of its contact distance more than its reach), which the later passes and the crossing count scan
+# instead of a grid query while the particle stays within that slack
+CAND_SLOTS = wp.constant(32)
+CAND_SLACK = wp.constant(0.5)
+CAND_QUERY = wp.constant(0)
+CAND_RECORD = wp.constant(1)
+CAND_REUSE = wp.constant(2)
+REPAIR_SWEEPS = wp.constant(4)  # the repair pass's sweeps over a particle's triangles, at most
 
 
 @wp.kernel
@@ -129,6 +143,24 @@ def inside(bc: wp.vec3) -> bool:
 
 
 @wp.func
+def apart(xo: wp.vec3, xn: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3, a0: wp.vec3, b0: wp.vec3, c0: wp.vec3,
+          gap: float) -> bool:
+    """The box of the particle's path ``xo -> xn`` and the box of the triangle at both times (which holds it at
+    every time between, the vertices moving linearly) are more than ``gap`` apart on some axis (each box widened
+    by ``BARY_EPS`` of the triangle's size, the tolerance of :func:`inside`): no contact of
+    :func:`swept_contact` and no crossing is possible, so both are skipped. A cheap test that leaves every
+    result as it was."""
+    lo = wp.min(wp.min(wp.min(a, b), wp.min(c, a0)), wp.min(b0, c0))
+    hi = wp.max(wp.max(wp.max(a, b), wp.max(c, a0)), wp.max(b0, c0))
+    ext = hi - lo
+    g = gap + 4.0 * BARY_EPS * wp.max(ext[0], wp.max(ext[1], ext[2])) + 1.0e-6
+    plo = wp.min(xo, xn)
+    phi = wp.max(xo, xn)
+    return (plo[0] > hi[0] + g or plo[1] > hi[1] + g or plo[2] > hi[2] + g or phi[0] < lo[0] - g
+            or phi[1] < lo[1] - g or phi[2] < lo[2] - g)
+
+
+@wp.func
 def swept_contact(xo: wp.vec3, xn: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3, a0: wp.vec3, b0: wp.vec3,
                   c0: wp.vec3, band: float):
     """Contact test of a particle moving ``xo -> xn`` against triangle (a, b, c), which was at (a0, b0, c0)
@@ -138,11 +170,13 @@ def swept_contact(xo: wp.vec3, xn: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3, 
     triangle moving linearly, the particle passes through the triangle (this also catches a triangle the
     cloth's step swept over the particle); (2) the particle ends within ``band`` in front of the triangle,
     inside its footprint; or (3) it started within ``band`` of the triangle itself (its closest point)."""
+    zero = wp.vec3(0.0)
+    if apart(xo, xn, a, b, c, a0, b0, c0, band):
+        return False, 0.0, zero, zero
     e1 = b - a
     e2 = c - a
     nrm = wp.cross(e1, e2)
     nl = wp.length(nrm)
-    zero = wp.vec3(0.0)
     if nl < 1.0e-12:
         return False, 0.0, zero, zero
     n = nrm / nl
@@ -223,6 +257,16 @@ class ContactPass:
     hit_c: wp.array[float]
     hit_n: wp.array[wp.vec3]
     hit_bc: wp.array[wp.vec3]
+    cand: wp.array[wp.int32]
+    """With ``cull``: each particle's recorded centroids (``CAND_SLOTS`` a particle, :func:`count_particle`)."""
+    cand_n: wp.array[wp.int32]
+    """How many were recorded (-1: none, a query each pass)."""
+    cand_x: wp.array[wp.vec3]
+    cand_r: wp.array[float]
+    """Where they were recorded and within what distance of it [m]."""
+    cloth_moved: wp.array[float]
+    """With ``cull``: the farthest a cloth vertex can have moved since the candidates were recorded [m] (the sum of
+    each pass's largest correction)."""
     bounds: wp.array[wp.vec3]
     """Lower and upper corner of the centroids in the grid, widened by two query radii: a particle outside
     finds no triangle in the grid's query (``cull``)."""
@@ -261,11 +305,63 @@ def near(a: ContactPass, t: int, xn: wp.vec3, r: float) -> bool:
 
 
 @wp.func
-def count_particle(a: ContactPass, i: int, final: int) -> float:
+def count_triangle(a: ContactPass, i: int, t: int, xo: wp.vec3, xn: wp.vec3, band: float, final: int,
+                   own: float) -> float:
+    """:func:`count_particle`'s test of one nearby triangle ``t``; returns the particle's contacts so far."""
+    f = a.tris[t]
+    if a.world[f[0]] != a.world[i]:
+        return own
+    x = a.x
+    x_ref = a.x_ref
+    hit, C, ns, bc = swept_contact(xo, xn, x[f[0]], x[f[1]], x[f[2]], x_ref[f[0]], x_ref[f[1]], x_ref[f[2]], band)
+    if hit and (final == 0 or C + band < SIDE_MARGIN * band):
+        slot = int(own)
+        if a.cull != 0 and slot < HIT_SLOTS:  # kept for solve_particle, which would find the same
+            k = i * HIT_SLOTS + slot
+            a.hit_tri[k] = t
+            a.hit_c[k] = C
+            a.hit_n[k] = ns
+            a.hit_bc[k] = bc
+        wp.atomic_add(a.count, f[0], 1.0)
+        wp.atomic_add(a.count, f[1], 1.0)
+        wp.atomic_add(a.count, f[2], 1.0)
+        return own + 1.0
+    return own
+
+
+@wp.func
+def candidates_hold(a: ContactPass, i: int, xn: wp.vec3, r: float, band: float) -> bool:
+    """Particle ``i``'s recorded candidates (:func:`count_particle`, ``CAND_RECORD``) hold every triangle that
+    can touch it: they are all the centroids within ``cand_r`` of where they were recorded (a ball that holds the
+    one of radius ``r`` about ``xn``), less those whose box was more than ``CAND_SLACK`` past the contact distance
+    from the particle's path (:func:`apart`), which the particle and the cloth have not since closed."""
+    if a.cand_n[i] < 0:
+        return False
+    d = wp.length(xn - a.cand_x[i])
+    return d + r <= a.cand_r[i] and d + 1.001 * a.cloth_moved[0] <= CAND_SLACK * band
+
+
+@wp.func
+def box_apart(a: ContactPass, t: int, xo: wp.vec3, xn: wp.vec3, gap: float) -> bool:
+    """:func:`apart` for triangle ``t`` at its current and reference positions."""
+    f = a.tris[t]
+    return apart(xo, xn, a.x[f[0]], a.x[f[1]], a.x[f[2]], a.x_ref[f[0]], a.x_ref[f[1]], a.x_ref[f[2]], gap)
+
+
+@wp.func
+def count_particle(a: ContactPass, i: int, final: int, mode: int) -> float:
     """How many contacts fluid particle ``i`` takes part in (each also counted at the triangle's three
     vertices); with ``final``, a side pass: only those whose particle is behind the triangle's plane or within
-    the side margin."""
+    the side margin.
+
+    ``mode``: ``CAND_QUERY`` a grid query; ``CAND_RECORD`` the query also records the centroids within a slack
+    more than the reach (a resolve's first pass on the CPU); ``CAND_REUSE`` those recorded centroids instead of
+    a query where they still hold every one in reach (the later passes): the same triangles in the same order
+    as a query (a query visits cells in a fixed order, a smaller one a subset of a larger's), so the same
+    results."""
     a.own_count[i] = 0.0
+    if mode == CAND_RECORD:
+        a.cand_n[i] = -1
     if not is_fluid(a.flags, a.rest_density, i) or diverged(a.status):
         return 0.0
     xo = a.x_old[i]
@@ -274,30 +370,30 @@ def count_particle(a: ContactPass, i: int, final: int) -> float:
         return 0.0
     own = float(0.0)
     band = fluid_band(a.radius, i, a.thickness)
-    x = a.x
-    x_ref = a.x_ref
     r = reach(a, xo, xn)
-    query = wp.hash_grid_query(a.grid, xn, r)
-    t = int(0)
-    while wp.hash_grid_query_next(query, t):
-        if not near(a, t, xn, r):
-            continue
-        f = a.tris[t]
-        if a.world[f[0]] != a.world[i]:
-            continue
-        hit, C, ns, bc = swept_contact(xo, xn, x[f[0]], x[f[1]], x[f[2]], x_ref[f[0]], x_ref[f[1]], x_ref[f[2]], band)
-        if hit and (final == 0 or C + band < SIDE_MARGIN * band):
-            slot = int(own)
-            if a.cull != 0 and slot < HIT_SLOTS:  # kept for solve_particle, which would find the same
-                k = i * HIT_SLOTS + slot
-                a.hit_tri[k] = t
-                a.hit_c[k] = C
-                a.hit_n[k] = ns
-                a.hit_bc[k] = bc
-            own += 1.0
-            wp.atomic_add(a.count, f[0], 1.0)
-            wp.atomic_add(a.count, f[1], 1.0)
-            wp.atomic_add(a.count, f[2], 1.0)
+    if mode == CAND_REUSE and candidates_hold(a, i, xn, r, band):
+        for s in range(a.cand_n[i]):
+            t = a.cand[i * CAND_SLOTS + s]
+            if near(a, t, xn, r):
+                own = count_triangle(a, i, t, xo, xn, band, final, own)
+    else:
+        rq = r
+        if mode == CAND_RECORD:
+            rq = r + CAND_SLACK * band
+        query = wp.hash_grid_query(a.grid, xn, rq)
+        t = int(0)
+        m = int(0)
+        while wp.hash_grid_query_next(query, t):
+            if mode == CAND_RECORD and near(a, t, xn, rq) and not box_apart(a, t, xo, xn, band + CAND_SLACK * band):
+                if m < CAND_SLOTS:
+                    a.cand[i * CAND_SLOTS + m] = t
+                m += 1
+            if near(a, t, xn, r):
+                own = count_triangle(a, i, t, xo, xn, band, final, own)
+        if mode == CAND_RECORD and m <= CAND_SLOTS:
+            a.cand_n[i] = m
+            a.cand_x[i] = xn
+            a.cand_r[i] = rq
     a.own_count[i] = own
     return own
 
@@ -405,8 +501,9 @@ def project_contact(a: ContactPass, i: int, f: wp.vec3i, C: float, ns: wp.vec3, 
 
 
 @wp.func
-def apply_vertex(a: ContactPass, i: int):
-    """Move cloth vertex ``i`` by its gathered correction (velocity too) and clear its accumulators."""
+def apply_vertex(a: ContactPass, i: int) -> float:
+    """Move cloth vertex ``i`` by its gathered correction (velocity too) and clear its accumulators; returns the
+    correction's length."""
     d = a.delta[i]
     a.x[i] = a.x[i] + d
     if a.approach_only != 0:
@@ -416,10 +513,99 @@ def apply_vertex(a: ContactPass, i: int):
     a.delta[i] = wp.vec3(0.0)
     a.delta_v[i] = wp.vec3(0.0)
     a.count[i] = 0.0
+    return wp.length(d)
 
 
 @wp.func
-def crossing_particle(a: ContactPass, i: int):
+def crossing_of(a: ContactPass, i: int, t: int, xo: wp.vec3, xn: wp.vec3) -> bool:
+    """Particle ``i``'s path ``xo -> xn`` passes through triangle ``t`` (both moving linearly, the triangle from
+    ``x_ref`` to ``x``), inside its footprint."""
+    f = a.tris[t]
+    if a.world[f[0]] != a.world[i]:
+        return False
+    x = a.x
+    x_ref = a.x_ref
+    if apart(xo, xn, x[f[0]], x[f[1]], x[f[2]], x_ref[f[0]], x_ref[f[1]], x_ref[f[2]], 0.0):
+        return False
+    cross = crossing_point(xo, xn, x_ref[f[0]], x_ref[f[1]], x_ref[f[2]], x[f[0]], x[f[1]], x[f[2]])
+    return cross[3] > 0.0 and inside(wp.vec3(cross[0], cross[1], cross[2]))
+
+
+@wp.func
+def side_restored(a: ContactPass, t: int, xo: wp.vec3, xn: wp.vec3, band: float) -> wp.vec3:
+    """``xn`` moved along triangle ``t``'s normal to ``SIDE_MARGIN`` of the contact distance ``band`` in front of
+    it, on the side the particle started on (unchanged if it is there already, or if that is farther than
+    ``band``: a particle that deep behind is left to the crossing count, not thrown through the fluid)."""
+    f = a.tris[t]
+    p0 = a.x[f[0]]
+    nrm = wp.cross(a.x[f[1]] - p0, a.x[f[2]] - p0)
+    nl = wp.length(nrm)
+    if nl < 1.0e-12:
+        return xn
+    n = nrm / nl
+    ns = n * start_side(xo, a.x_ref[f[0]], a.x_ref[f[1]], a.x_ref[f[2]], n, xn)
+    d = wp.dot(xn - p0, ns)
+    target = SIDE_MARGIN * band
+    if d >= target or target - d > band:
+        return xn
+    return xn + ns * (target - d)
+
+
+@wp.func
+def repair_particle(a: ContactPass, i: int, mode: int):
+    """After the side passes: a fluid particle whose path still passes through a triangle (the passes share each
+    correction among the contacts at a vertex, Jacobi-style, and can stop short where the cloth folds or has
+    just swept over it) goes back to the side it started on, ``SIDE_MARGIN`` of its contact distance in front of
+    that triangle, one triangle after the other. Only the particle moves (by less than a contact distance), the
+    cloth stays as the passes left it. Where nothing crosses, as in a resolve without crossings, nothing
+    changes."""
+    if not is_fluid(a.flags, a.rest_density, i) or diverged(a.status):
+        return
+    xo = a.x_old[i]
+    x0 = a.x[i]
+    if far_from_cloth(a, x0):
+        return
+    band = fluid_band(a.radius, i, a.thickness)
+    r = reach(a, xo, x0)
+    xn = x0
+    reuse = mode == CAND_REUSE and candidates_hold(a, i, x0, r, band)
+    for _sweep in range(REPAIR_SWEEPS):  # again while a move made a crossing of a triangle tested before it
+        moved = int(0)
+        if reuse:
+            for s in range(a.cand_n[i]):
+                t = a.cand[i * CAND_SLOTS + s]
+                if near(a, t, x0, r) and crossing_of(a, i, t, xo, xn):
+                    xr = side_restored(a, t, xo, xn, band)
+                    if wp.length(xr - xn) > 0.0:
+                        moved = 1
+                    xn = xr
+        else:
+            query = wp.hash_grid_query(a.grid, x0, r)
+            t = int(0)
+            while wp.hash_grid_query_next(query, t):
+                if near(a, t, x0, r) and crossing_of(a, i, t, xo, xn):
+                    xr = side_restored(a, t, xo, xn, band)
+                    if wp.length(xr - xn) > 0.0:
+                        moved = 1
+                    xn = xr
+        if moved == 0:
+            break
+    a.x[i] = xn
+
+
+@wp.func
+def crosses(a: ContactPass, i: int, t: int, xo: wp.vec3, xn: wp.vec3) -> bool:
+    """:func:`crossing_particle`'s test of one nearby triangle ``t`` (counted if it crosses)."""
+    if crossing_of(a, i, t, xo, xn):
+        wp.atomic_add(a.crossings, 0, 1)
+        a.crossings[1] = i
+        a.crossings[2] = t
+        return True
+    return False
+
+
+@wp.func
+def crossing_particle(a: ContactPass, i: int, mode: int):
     """Diagnostic, after the correction: continuous point-triangle test of fluid particle ``i`` against each
     nearby triangle, both moving linearly from the start of the substep (particle ``x_old``, cloth ``x_ref``
     as it was before its last step) to now. A crossing is a sign change of the signed volume whose root
@@ -430,29 +616,24 @@ def crossing_particle(a: ContactPass, i: int):
     xn = a.x[i]
     if far_from_cloth(a, xn):
         return
-    x = a.x
-    x_ref = a.x_ref
     r = reach(a, xo, xn)
-    query = wp.hash_grid_query(a.grid, xn, r)
-    t = int(0)
-    while wp.hash_grid_query_next(query, t):
-        if not near(a, t, xn, r):
-            continue
-        f = a.tris[t]
-        if a.world[f[0]] != a.world[i]:
-            continue
-        cross = crossing_point(xo, xn, x_ref[f[0]], x_ref[f[1]], x_ref[f[2]], x[f[0]], x[f[1]], x[f[2]])
-        if cross[3] > 0.0 and inside(wp.vec3(cross[0], cross[1], cross[2])):
-            wp.atomic_add(a.crossings, 0, 1)
-            a.crossings[1] = i
-            a.crossings[2] = t
-            return
+    if mode == CAND_REUSE and candidates_hold(a, i, xn, r, fluid_band(a.radius, i, a.thickness)):
+        for s in range(a.cand_n[i]):
+            t = a.cand[i * CAND_SLOTS + s]
+            if near(a, t, xn, r) and crosses(a, i, t, xo, xn):
+                return
+    else:
+        query = wp.hash_grid_query(a.grid, xn, r)
+        t = int(0)
+        while wp.hash_grid_query_next(query, t):
+            if near(a, t, xn, r) and crosses(a, i, t, xo, xn):
+                return
 
 
 @wp.kernel
 def count_contacts(a: ContactPass, final: int):
     """First pass of a contact iteration (:func:`count_particle`), one thread per particle."""
-    count_particle(a, wp.tid(), final)
+    count_particle(a, wp.tid(), final, CAND_QUERY)
 
 
 @wp.kernel
@@ -467,8 +648,13 @@ def apply_cloth_delta(a: ContactPass):
 
 
 @wp.kernel
+def repair_crossings(a: ContactPass):
+    repair_particle(a, wp.tid(), CAND_QUERY)
+
+
+@wp.kernel
 def count_crossings(a: ContactPass):
-    crossing_particle(a, wp.tid())
+    crossing_particle(a, wp.tid(), CAND_QUERY)
 
 
 @wp.func
@@ -495,26 +681,35 @@ def centroid_bounds(a: ContactPass, count: int):
 def resolve_serial(a: ContactPass, n: int, n_cloth: int, n_tris: int, iterations: int, side_passes: int,
                    crossings: int):
     """A whole resolve in one thread (the CPU, where a kernel's threads run one after the other anyway: the
-    same passes in the same order as one launch per pass): contact iterations, side passes, the crossing count.
+    same passes in the same order as one launch per pass): contact iterations, side passes, the repair pass, the
+    crossing count.
     Once a pass finds no contact at all nothing moves, so the later passes (which would find none either) are
     skipped."""
     centroid_bounds(a, n_tris)
+    a.cloth_moved[0] = 0.0
     for k in range(iterations + side_passes):
         final = int(0)
         if k >= iterations:
             final = 1
+        mode = CAND_REUSE
+        if k == 0:
+            mode = CAND_RECORD
         found = float(0.0)
         for i in range(n):
-            found += count_particle(a, i, final)
+            found += count_particle(a, i, final, mode)
         if found == 0.0:
             break
         for i in range(n):
             solve_particle(a, i, final)
+        moved = float(0.0)
         for j in range(n_cloth):
-            apply_vertex(a, a.cloth_ids[j])
+            moved = wp.max(moved, apply_vertex(a, a.cloth_ids[j]))
+        a.cloth_moved[0] = a.cloth_moved[0] + moved
+    for i in range(n):
+        repair_particle(a, i, CAND_REUSE)
     if crossings != 0:
         for i in range(n):
-            crossing_particle(a, i)
+            crossing_particle(a, i, CAND_REUSE)
 
 
 class FluidClothCoupling:
@@ -537,12 +732,13 @@ class FluidClothCoupling:
         count_crossings: Run the crossing diagnostic (one extra kernel per contact pass).
         approach_only: A correction's velocity only cancels the particle's approach to the triangle (relative
             normal velocity to 0, never past it; momentum exact), positions still move by the whole projection.
-            False: velocities follow every position change (``dv = dx / dt``), which throws a particle pressed
-            into a loaded cloth out at up to tens of m/s (docs/coupling.md, the sheet).
+            The default. False: velocities follow every position change (``dv = dx / dt``, the rule before
+            2026-12-19), which throws a particle pressed into a loaded cloth out at up to tens of m/s
+            (docs/coupling.md, the sheet).
     """
 
     def __init__(self, fluid, cloth, iterations: int = 3, side_passes: int = 3, count_crossings: bool = True,
-                 approach_only: bool = False):
+                 approach_only: bool = True):
         for name, value in (("iterations", iterations), ("side_passes", side_passes)):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be a positive integer; got {value!r}")
@@ -577,6 +773,12 @@ class FluidClothCoupling:
         self.hit_c = wp.zeros(slots, dtype=float, device=device)
         self.hit_n = wp.zeros(slots, dtype=wp.vec3, device=device)
         self.hit_bc = wp.zeros(slots, dtype=wp.vec3, device=device)
+        cand = n if device.is_cpu else 1
+        self.cand = wp.zeros(cand * int(CAND_SLOTS), dtype=wp.int32, device=device)
+        self.cand_n = wp.full(cand, -1, dtype=wp.int32, device=device)
+        self.cand_x = wp.zeros(cand, dtype=wp.vec3, device=device)
+        self.cand_r = wp.zeros(cand, dtype=float, device=device)
+        self.cloth_moved = wp.zeros(1, dtype=float, device=device)
         self._args = StructCache()  # the passes' struct per input set (launch_args)
         self.serial = device.is_cpu
         """One launch per resolve, every pass in one thread, particles far from the cloth's box skipped without
@@ -630,7 +832,7 @@ class FluidClothCoupling:
                    dt: float) -> ContactPass:
         """The passes' arguments, kept for the arrays they were made for (a struct costs about 4 us a field to
         fill on the host, a host-stepped resolve 0.1 ms)."""
-        key = (x, v, flags, rest_density, world, self.cloth.inv_mass, dt, self.serial)
+        key = (x, v, flags, rest_density, world, self.cloth.inv_mass, dt, self.serial, self.approach_only)
         return self._args.get(key, lambda: self._make_pass_args(x, v, flags, rest_density, world, dt))
 
     def _make_pass_args(self, x: wp.array, v: wp.array, flags: wp.array, rest_density: wp.array, world: wp.array,
@@ -670,6 +872,11 @@ class FluidClothCoupling:
         a.hit_c = self.hit_c
         a.hit_n = self.hit_n
         a.hit_bc = self.hit_bc
+        a.cand = self.cand
+        a.cand_n = self.cand_n
+        a.cand_x = self.cand_x
+        a.cand_r = self.cand_r
+        a.cloth_moved = self.cloth_moved
         a.cull = 1 if self.serial else 0
         a.approach_only = 1 if self.approach_only else 0
         a.dt = dt
@@ -694,6 +901,7 @@ class FluidClothCoupling:
             wp.launch(count_contacts, dim=n, inputs=[a, final], device=device)
             wp.launch(solve_contacts, dim=n, inputs=[a, final], device=device)
             wp.launch(apply_cloth_delta, dim=cloth.cloth_count, inputs=[a], device=device)
+        wp.launch(repair_crossings, dim=n, inputs=[a], device=device)
         if self.count_crossings:
             wp.launch(count_crossings, dim=n, inputs=[a], device=device)
 

@@ -88,23 +88,31 @@ class SceneStepper:
         energy_bound: Largest rise of a world's energy over its start, as a fraction (0.01 = 1%), checked after
             every frame (:class:`~sphere_newton.coupling.energy.EnergyCheck`, :attr:`energy`; None or 0: off; off
             by itself with emitters or driven joints).
-        fixed_cloth_substep: With lock-step, the cloth keeps one substep length (``config.substeps`` per piece
-            of the first frame's count) whatever the piece count: an inextensible cloth solved by a fixed number
-            of sweeps is as stiff as its substep is short, and a piece count rising while it is loaded released
-            more energy than loading stored (docs/coupling.md, the sheet). Off: ``config.substeps`` a piece.
-        contact_approach_only: :class:`FluidClothCoupling`'s ``approach_only``.
+        fixed_cloth_substep: With lock-step, the cloth keeps one substep length whatever the piece count: an
+            inextensible cloth solved by a fixed number of sweeps is as stiff as its substep is short, and a
+            piece count rising while it is loaded released more energy than loading stored (docs/coupling.md,
+            the sheet). An int ``M``: ``M`` cloth substeps per coupled step (choose at least the most pieces
+            the fluid will take; a frame with more pieces gives each piece one substep). True: ``M`` =
+            ``config.substeps`` x the first frame's piece count (the WCSPH bound: safe, but for an
+            incompressible fluid several times the pieces it later takes, and as many times the cloth's cost).
+            False or 0: ``config.substeps`` a piece.
+        contact_approach_only: :class:`FluidClothCoupling`'s ``approach_only`` (default on: a contact's
+            correction gives only the velocity that stops the approach).
     """
 
     def __init__(self, model: newton.Model, fluid=None, frame_dt: float = 1.0 / 60.0, capture: bool = False,
                  substeps: int = 1, cloth=None, rigid=None, emitters=(), two_way: bool = True,
                  contact_iterations: int = 3, rigid_substeps: int = 1, world_clocks: bool = False,
-                 energy_bound: float | None = 0.01, fixed_cloth_substep: bool = False,
-                 contact_approach_only: bool = False):
+                 energy_bound: float | None = 0.01, fixed_cloth_substep: bool | int = False,
+                 contact_approach_only: bool = True):
         if not frame_dt > 0.0:
             raise ValueError(f"frame_dt must be positive; got {frame_dt!r}")
         for name, value in (("substeps", substeps), ("rigid_substeps", rigid_substeps)):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be a positive integer; got {value!r}")
+        if not isinstance(fixed_cloth_substep, (bool, int)) or fixed_cloth_substep < 0:
+            raise ValueError(f"fixed_cloth_substep must be a bool or a non-negative integer (cloth substeps per "
+                             f"coupled step); got {fixed_cloth_substep!r}")
         self.rigid_substeps = rigid_substeps
         self.substeps = substeps
         self.model = model
@@ -146,10 +154,12 @@ class SceneStepper:
                                                       approach_only=contact_approach_only)
                 fluid.substep_hooks.append(self.fluid_cloth)
                 self.lockstep = LockStep(fluid, self.frame_dt / substeps)
-                if fixed_cloth_substep:
+                if fixed_cloth_substep is True:
                     # the cloth's substep is fixed for the run (see _simulate): config.substeps per piece of the
                     # first frame's count (the WCSPH bound, above what an incompressible fluid later asks for)
                     self.cloth_substeps = cloth.config.substeps * self.lockstep.pieces
+                elif fixed_cloth_substep:
+                    self.cloth_substeps = int(fixed_cloth_substep)
                 if capture and model.device.is_cuda:
                     fluid.fixed_substeps = 1  # CUDA: one unrolled fluid substep per piece (no device loop)
             if rigid is not None and model.body_count:
@@ -159,6 +169,12 @@ class SceneStepper:
             self._rigid_out = model.state()
         self.energy = EnergyCheck(model, fluid, cloth, energy_bound, inflow_reason(model, self.emitters))
         """The energy check (``energy.bound`` sets the bound; ``energy.diagnostics()``)."""
+        if self.lockstep is not None and not self.cloth_substeps and cloth.config.tolerance <= 0.0:
+            self.energy.hint = (
+                "The cloth takes a fixed number of sweeps a substep and its substep follows the lock-step pieces: "
+                "an inextensible cloth stiffens as the pieces shorten and can give back more energy than it took "
+                "(docs/coupling.md, the sheet). Keep its substep with SceneStepper(fixed_cloth_substep=M), M at "
+                "least the most pieces a frame, or let it converge with ClothConfig(tolerance=1e-4)")
 
     def diagnostics(self) -> dict:
         """The fluid's diagnostics (if any) and the scene's energy now (synchronises the device)."""
