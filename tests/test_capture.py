@@ -129,7 +129,9 @@ def test_lockstep_piece_count_follows_the_cfl_bound_the_device_saw():
     for dt_cfl, most, pieces in [(2.0e-3, 1, 11),  # the bound grew: 10 pieces needed, 11 taken
                                  (2.0e-3, 1, 11),  # the same: kept (no new capture)
                                  (2.0e-3, 2, 12),  # a piece was split on the device: one more
-                                 (2.2e-3, 1, 12),  # 9.1 needed (10 with the margin): within 80%, kept
+                                 (2.2e-3, 1, 10),  # 9.1 needed (10 with the margin): below 95% of 12, fewer
+                                 (2.4e-4, 1, 92),  # 83.3 needed (91.7 with the margin): more
+                                 (2.45e-4, 1, 92),  # 81.6 needed (89.8 with the margin): within 95%, kept
                                  (5.0e-3, 1, 5),   # 4 needed: fewer
                                  (0.0, 1, 5)]:     # no bound seen (no fluid stepped): kept
         lock.watch.assign(np.array([dt_cfl, most], np.float32))

@@ -55,9 +55,10 @@ BARY_EPS = wp.constant(1.0e-4)
 # between particles on the two sides of the cloth
 SIDE_MARGIN = wp.constant(0.1)
 HIT_SLOTS = wp.constant(8)  # contacts per particle a count keeps for its solve (the CPU's one-thread resolve)
-# the CPU's one-thread resolve: its first pass records each particle's nearby centroids (up to CAND_SLOTS, within
-# CAND_SLACK of its contact distance more than its reach), which the later passes and the crossing count scan
-# instead of a grid query while the particle stays within that slack
+# the CPU's one-thread resolve: a particle's contact pass records its nearby centroids (up to CAND_SLOTS, within
+# CAND_SLACK of its contact distance more than its reach), which its later passes, the repair pass and the
+# crossing count, in this resolve and the ones after it, scan instead of a grid query while the particle and the
+# cloth stay within that slack of where they were recorded
 CAND_SLOTS = wp.constant(32)
 CAND_SLACK = wp.constant(0.5)
 CAND_QUERY = wp.constant(0)
@@ -262,11 +263,15 @@ class ContactPass:
     cand_n: wp.array[wp.int32]
     """How many were recorded (-1: none, a query each pass)."""
     cand_x: wp.array[wp.vec3]
+    cand_xo: wp.array[wp.vec3]
     cand_r: wp.array[float]
-    """Where they were recorded and within what distance of it [m]."""
-    cloth_moved: wp.array[float]
-    """With ``cull``: the farthest a cloth vertex can have moved since the candidates were recorded [m] (the sum of
-    each pass's largest correction)."""
+    """Where they were recorded (the particle's path's end and start) and within what distance of the end [m]."""
+    cand_travel: wp.array[wp.float64]
+    """``cloth_travel[1]`` when they were recorded."""
+    cloth_travel: wp.array[wp.float64]
+    """With ``cull``: [0] the cloth's travel so far [m], a bound on how far any cloth vertex has moved between two
+    of its values (each resolve adds its cloth motion and each pass its largest correction); [1] its value at the
+    start of this resolve, where the grid's centroids were taken."""
     bounds: wp.array[wp.vec3]
     """Lower and upper corner of the centroids in the grid, widened by two query radii: a particle outside
     finds no triangle in the grid's query (``cull``)."""
@@ -330,15 +335,19 @@ def count_triangle(a: ContactPass, i: int, t: int, xo: wp.vec3, xn: wp.vec3, ban
 
 
 @wp.func
-def candidates_hold(a: ContactPass, i: int, xn: wp.vec3, r: float, band: float) -> bool:
+def candidates_hold(a: ContactPass, i: int, xo: wp.vec3, xn: wp.vec3, r: float, band: float) -> bool:
     """Particle ``i``'s recorded candidates (:func:`count_particle`, ``CAND_RECORD``) hold every triangle that
-    can touch it: they are all the centroids within ``cand_r`` of where they were recorded (a ball that holds the
-    one of radius ``r`` about ``xn``), less those whose box was more than ``CAND_SLACK`` past the contact distance
-    from the particle's path (:func:`apart`), which the particle and the cloth have not since closed."""
+    can touch its path ``xo -> xn``: they are all the centroids within ``cand_r`` of where they were recorded (a
+    ball that still holds the one of radius ``r`` about ``xn`` when the centroids' own motion since is added),
+    less those whose box was more than ``CAND_SLACK`` past the contact distance from the particle's path then
+    (:func:`apart`), which the path's ends and the cloth have not since closed."""
     if a.cand_n[i] < 0:
         return False
+    moved = float(a.cloth_travel[0] - a.cand_travel[i])  # the cloth since the recording resolve started
+    rebuilt = float(a.cloth_travel[1] - a.cand_travel[i])  # the centroids since then (0 in the same resolve)
     d = wp.length(xn - a.cand_x[i])
-    return d + r <= a.cand_r[i] and d + 1.001 * a.cloth_moved[0] <= CAND_SLACK * band
+    shift = wp.max(d, wp.length(xo - a.cand_xo[i]))
+    return d + r + 1.001 * rebuilt <= a.cand_r[i] and shift + 1.001 * moved <= CAND_SLACK * band
 
 
 @wp.func
@@ -354,14 +363,13 @@ def count_particle(a: ContactPass, i: int, final: int, mode: int) -> float:
     vertices); with ``final``, a side pass: only those whose particle is behind the triangle's plane or within
     the side margin.
 
-    ``mode``: ``CAND_QUERY`` a grid query; ``CAND_RECORD`` the query also records the centroids within a slack
-    more than the reach (a resolve's first pass on the CPU); ``CAND_REUSE`` those recorded centroids instead of
-    a query where they still hold every one in reach (the later passes): the same triangles in the same order
-    as a query (a query visits cells in a fixed order, a smaller one a subset of a larger's), so the same
-    results."""
+    ``mode``: ``CAND_QUERY`` a grid query; ``CAND_REUSE`` the particle's recorded centroids instead of a query
+    where they still hold every one in reach (:func:`candidates_hold`), else a query; ``CAND_RECORD`` the same,
+    but a query also records the centroids within a slack more than the reach (the CPU's contact passes). In
+    the resolve that recorded them the candidates are the triangles of a query in the query's order (a query
+    visits cells in a fixed order, a smaller one a subset of a larger's), so the same results; in a later one
+    the same triangles, in the order of the grid they were recorded from."""
     a.own_count[i] = 0.0
-    if mode == CAND_RECORD:
-        a.cand_n[i] = -1
     if not is_fluid(a.flags, a.rest_density, i) or diverged(a.status):
         return 0.0
     xo = a.x_old[i]
@@ -371,7 +379,7 @@ def count_particle(a: ContactPass, i: int, final: int, mode: int) -> float:
     own = float(0.0)
     band = fluid_band(a.radius, i, a.thickness)
     r = reach(a, xo, xn)
-    if mode == CAND_REUSE and candidates_hold(a, i, xn, r, band):
+    if mode != CAND_QUERY and candidates_hold(a, i, xo, xn, r, band):
         for s in range(a.cand_n[i]):
             t = a.cand[i * CAND_SLOTS + s]
             if near(a, t, xn, r):
@@ -390,10 +398,14 @@ def count_particle(a: ContactPass, i: int, final: int, mode: int) -> float:
                 m += 1
             if near(a, t, xn, r):
                 own = count_triangle(a, i, t, xo, xn, band, final, own)
-        if mode == CAND_RECORD and m <= CAND_SLOTS:
-            a.cand_n[i] = m
-            a.cand_x[i] = xn
-            a.cand_r[i] = rq
+        if mode == CAND_RECORD:
+            a.cand_n[i] = -1  # too many to keep: a query each pass
+            if m <= CAND_SLOTS:
+                a.cand_n[i] = m
+                a.cand_x[i] = xn
+                a.cand_xo[i] = xo
+                a.cand_r[i] = rq
+                a.cand_travel[i] = a.cloth_travel[1]
     a.own_count[i] = own
     return own
 
@@ -552,29 +564,36 @@ def side_restored(a: ContactPass, t: int, xo: wp.vec3, xn: wp.vec3, band: float)
 
 
 @wp.func
-def repair_particle(a: ContactPass, i: int, mode: int):
+def repair_particle(a: ContactPass, i: int, mode: int, count: int) -> bool:
     """After the side passes: a fluid particle whose path still passes through a triangle (the passes share each
     correction among the contacts at a vertex, Jacobi-style, and can stop short where the cloth folds or has
     just swept over it) goes back to the side it started on, ``SIDE_MARGIN`` of its contact distance in front of
     that triangle, one triangle after the other. Only the particle moves (by less than a contact distance), the
     cloth stays as the passes left it. Where nothing crosses, as in a resolve without crossings, nothing
-    changes."""
+    changes.
+
+    Returns whether the particle moved. With ``count``, a particle the pass did not move has its crossings
+    counted here (its first sweep made :func:`crossing_particle`'s tests, on the same triangles in the same
+    order): only a moved one needs the crossing count's own test."""
     if not is_fluid(a.flags, a.rest_density, i) or diverged(a.status):
-        return
+        return False
     xo = a.x_old[i]
     x0 = a.x[i]
     if far_from_cloth(a, x0):
-        return
+        return False
     band = fluid_band(a.radius, i, a.thickness)
     r = reach(a, xo, x0)
     xn = x0
-    reuse = mode == CAND_REUSE and candidates_hold(a, i, x0, r, band)
-    for _sweep in range(REPAIR_SWEEPS):  # again while a move made a crossing of a triangle tested before it
+    reuse = mode == CAND_REUSE and candidates_hold(a, i, xo, x0, r, band)
+    first = int(-1)  # the first triangle the unmoved path crosses
+    for sweep in range(REPAIR_SWEEPS):  # again while a move made a crossing of a triangle tested before it
         moved = int(0)
         if reuse:
             for s in range(a.cand_n[i]):
                 t = a.cand[i * CAND_SLOTS + s]
                 if near(a, t, x0, r) and crossing_of(a, i, t, xo, xn):
+                    if sweep == 0 and moved == 0 and first < 0:
+                        first = t
                     xr = side_restored(a, t, xo, xn, band)
                     if wp.length(xr - xn) > 0.0:
                         moved = 1
@@ -584,6 +603,8 @@ def repair_particle(a: ContactPass, i: int, mode: int):
             t = int(0)
             while wp.hash_grid_query_next(query, t):
                 if near(a, t, x0, r) and crossing_of(a, i, t, xo, xn):
+                    if sweep == 0 and moved == 0 and first < 0:
+                        first = t
                     xr = side_restored(a, t, xo, xn, band)
                     if wp.length(xr - xn) > 0.0:
                         moved = 1
@@ -591,6 +612,13 @@ def repair_particle(a: ContactPass, i: int, mode: int):
         if moved == 0:
             break
     a.x[i] = xn
+    if wp.length(xn - x0) > 0.0:
+        return True
+    if count != 0 and first >= 0:
+        wp.atomic_add(a.crossings, 0, 1)
+        a.crossings[1] = i
+        a.crossings[2] = first
+    return False
 
 
 @wp.func
@@ -617,7 +645,7 @@ def crossing_particle(a: ContactPass, i: int, mode: int):
     if far_from_cloth(a, xn):
         return
     r = reach(a, xo, xn)
-    if mode == CAND_REUSE and candidates_hold(a, i, xn, r, fluid_band(a.radius, i, a.thickness)):
+    if mode == CAND_REUSE and candidates_hold(a, i, xo, xn, r, fluid_band(a.radius, i, a.thickness)):
         for s in range(a.cand_n[i]):
             t = a.cand[i * CAND_SLOTS + s]
             if near(a, t, xn, r) and crosses(a, i, t, xo, xn):
@@ -649,7 +677,7 @@ def apply_cloth_delta(a: ContactPass):
 
 @wp.kernel
 def repair_crossings(a: ContactPass):
-    repair_particle(a, wp.tid(), CAND_QUERY)
+    repair_particle(a, wp.tid(), CAND_QUERY, 0)
 
 
 @wp.kernel
@@ -675,6 +703,8 @@ def centroid_bounds(a: ContactPass, count: int):
         k = a.cloth_ids[j]
         m = wp.max(m, wp.length(a.x[k] - a.x_ref[k]))
     a.motion[0] = m
+    a.cloth_travel[0] = a.cloth_travel[0] + wp.float64(m)
+    a.cloth_travel[1] = a.cloth_travel[0]
 
 
 @wp.kernel
@@ -682,21 +712,18 @@ def resolve_serial(a: ContactPass, n: int, n_cloth: int, n_tris: int, iterations
                    crossings: int):
     """A whole resolve in one thread (the CPU, where a kernel's threads run one after the other anyway: the
     same passes in the same order as one launch per pass): contact iterations, side passes, the repair pass, the
-    crossing count.
+    crossing count (of the particles the repair moved; it counts the others itself).
     Once a pass finds no contact at all nothing moves, so the later passes (which would find none either) are
-    skipped."""
+    skipped. Each particle keeps its candidate triangles from one resolve to the next while they hold
+    (:func:`candidates_hold`)."""
     centroid_bounds(a, n_tris)
-    a.cloth_moved[0] = 0.0
     for k in range(iterations + side_passes):
         final = int(0)
         if k >= iterations:
             final = 1
-        mode = CAND_REUSE
-        if k == 0:
-            mode = CAND_RECORD
         found = float(0.0)
         for i in range(n):
-            found += count_particle(a, i, final, mode)
+            found += count_particle(a, i, final, CAND_RECORD)
         if found == 0.0:
             break
         for i in range(n):
@@ -704,11 +731,9 @@ def resolve_serial(a: ContactPass, n: int, n_cloth: int, n_tris: int, iterations
         moved = float(0.0)
         for j in range(n_cloth):
             moved = wp.max(moved, apply_vertex(a, a.cloth_ids[j]))
-        a.cloth_moved[0] = a.cloth_moved[0] + moved
+        a.cloth_travel[0] = a.cloth_travel[0] + wp.float64(moved)
     for i in range(n):
-        repair_particle(a, i, CAND_REUSE)
-    if crossings != 0:
-        for i in range(n):
+        if repair_particle(a, i, CAND_REUSE, crossings) and crossings != 0:
             crossing_particle(a, i, CAND_REUSE)
 
 
@@ -777,13 +802,16 @@ class FluidClothCoupling:
         self.cand = wp.zeros(cand * int(CAND_SLOTS), dtype=wp.int32, device=device)
         self.cand_n = wp.full(cand, -1, dtype=wp.int32, device=device)
         self.cand_x = wp.zeros(cand, dtype=wp.vec3, device=device)
+        self.cand_xo = wp.zeros(cand, dtype=wp.vec3, device=device)
         self.cand_r = wp.zeros(cand, dtype=float, device=device)
-        self.cloth_moved = wp.zeros(1, dtype=float, device=device)
+        self.cand_travel = wp.zeros(cand, dtype=wp.float64, device=device)
+        self.cloth_travel = wp.zeros(2, dtype=wp.float64, device=device)
         self._args = StructCache()  # the passes' struct per input set (launch_args)
         self.serial = device.is_cpu
         """One launch per resolve, every pass in one thread, particles far from the cloth's box skipped without
-        a grid query, the passes after one that found no contact skipped (the CPU): the same results as a
-        launch per pass."""
+        a grid query, the passes after one that found no contact skipped, each particle's candidate triangles
+        kept between resolves while they hold (the CPU): the same contacts as a launch per pass (positions
+        equal to round-off: kept candidates come in the order of the grid they were recorded from)."""
         # query radius: the largest triangle circumradius (with 50% stretch), the contact band, and one fluid
         # spacing (no particle moves farther in a CFL-limited substep)
         x = model.particle_q.numpy()
@@ -875,8 +903,10 @@ class FluidClothCoupling:
         a.cand = self.cand
         a.cand_n = self.cand_n
         a.cand_x = self.cand_x
+        a.cand_xo = self.cand_xo
         a.cand_r = self.cand_r
-        a.cloth_moved = self.cloth_moved
+        a.cand_travel = self.cand_travel
+        a.cloth_travel = self.cloth_travel
         a.cull = 1 if self.serial else 0
         a.approach_only = 1 if self.approach_only else 0
         a.dt = dt
@@ -909,6 +939,13 @@ class FluidClothCoupling:
         """Call before the cloth steps: remembers where the cloth starts."""
         if self.tri_count:
             wp.copy(self.x_before_cloth, state.particle_q)
+
+    def reset_reference(self, state: newton.State) -> None:
+        """The contact's reference taken from ``state`` after particles were put elsewhere than by a step (a
+        restore, a reset): the cloth's start (:meth:`before_cloth`), and every particle's candidate triangles
+        forgotten (they are kept from one resolve to the next only for motion the resolves saw)."""
+        self.before_cloth(state)
+        self.cand_n.fill_(-1)
 
     def after_cloth(self, state: newton.State, dt: float = 0.0) -> None:
         """Call after the cloth stepped by ``dt`` [s] (0: the fluid's last substep): the same contacts for the

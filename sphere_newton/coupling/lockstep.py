@@ -10,7 +10,8 @@ bound and the most fluid substeps a piece took (or, unrolled, asked for); after 
 reads those two numbers (one host read, between frames) and picks the next frame's count: the fewest pieces
 each 10% shorter than the smallest CFL bound (a piece split in two steps the cloth once for two fluid substeps,
 and on CUDA an unrolled piece cannot be split at all), at least one more if a piece was split, and fewer only
-when the bound asks for less than 80% of them (a captured frame is recorded again when the count changes).
+when the bound asks for less than 95% of them (a captured frame is recorded again when the count changes, unless
+the stepper kept one of that count).
 """
 
 from __future__ import annotations
@@ -23,7 +24,9 @@ import warp as wp
 from ..sph.diagnostics import F_DT_CFL, S_NEEDED, S_STEP_SUBSTEPS
 
 MARGIN = 1.1  # each piece this much shorter than the smallest CFL bound of the last frame
-SHRINK = 0.8  # fewer pieces only when the CFL bound asks for less than this fraction of them
+# fewer pieces only when the CFL bound asks for less than this fraction of them (0.8 until 2026-12-20 kept the
+# Bunny at 2000 particles at 8.5 pieces a frame against 7.8 now and the fluid alone's 7.4 substeps)
+SHRINK = 0.95
 MAX_PIECES = 100_000
 
 

@@ -313,7 +313,7 @@ class SceneStepper:
     def _sync_contacts(self) -> None:
         """The fluid-cloth contact's reference positions (where the cloth was after its last step) = now."""
         if self.fluid_cloth is not None:
-            self.fluid_cloth.before_cloth(self.state)
+            self.fluid_cloth.reset_reference(self.state)
 
     def _simulate(self) -> None:
         """One frame, host read free (what :meth:`_capture` records)."""
