@@ -229,3 +229,25 @@ def test_emitter_rate_can_be_changed_while_running():
     assert active == 14 * e.layer_size
     with pytest.raises(ValueError, match="emitter rate"):
         e.set_rate(-1.0)
+
+
+def test_steps_after_a_restore_repeat_exactly_on_water_and_cloth():
+    """``SceneStepper.snapshot`` / ``restore`` on the hand-authored sheet, DFSPH water resting on its cloth: the
+    frames after a restore repeat bit for bit (before 2026-12-20 they differed by 6.6 mm after 4 frames: the
+    state's densities and pressures, which DFSPH's next step starts from, and the fluid's float statistics were
+    not saved)."""
+    from sphere_newton.scene.sheet import build_sheet
+
+    stepper = build_sheet(200, "cpu")[2]
+    for _ in range(12):  # the block has landed on the cloth
+        stepper.step()
+    snap = stepper.snapshot()
+    runs = []
+    for _ in range(2):
+        for _ in range(4):
+            stepper.step()
+        runs.append((stepper.state.particle_q.numpy().copy(), stepper.state.particle_qd.numpy().copy()))
+        stepper.restore(snap)
+    assert stepper.fluid_cloth.contact_count > 0
+    np.testing.assert_array_equal(runs[0][0], runs[1][0])
+    np.testing.assert_array_equal(runs[0][1], runs[1][1])

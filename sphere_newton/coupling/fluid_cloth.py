@@ -940,6 +940,18 @@ class FluidClothCoupling:
         if self.tri_count:
             wp.copy(self.x_before_cloth, state.particle_q)
 
+    def save_state(self) -> list[wp.array]:
+        """Copies of what the contact carries from one resolve to the next besides the state (the CPU's kept
+        candidate triangles, the cloth's travel), for :meth:`restore_state`."""
+        return [wp.clone(a) for a in (self.cand, self.cand_n, self.cand_x, self.cand_xo, self.cand_r,
+                                      self.cand_travel, self.cloth_travel)]
+
+    def restore_state(self, saved: list[wp.array]) -> None:
+        """Put back what :meth:`save_state` copied: the resolves after it repeat exactly."""
+        for dst, src in zip((self.cand, self.cand_n, self.cand_x, self.cand_xo, self.cand_r, self.cand_travel,
+                             self.cloth_travel), saved, strict=True):
+            wp.copy(dst, src)
+
     def reset_reference(self, state: newton.State) -> None:
         """The contact's reference taken from ``state`` after particles were put elsewhere than by a step (a
         restore, a reset): the cloth's start (:meth:`before_cloth`), and every particle's candidate triangles

@@ -257,7 +257,8 @@ class SceneStepper:
 
     def snapshot(self) -> dict:
         """Device copies of everything a coupled step changes (particles and their flags, bodies and joints,
-        the fluid's warm start, emitters, clocks), for :meth:`restore`."""
+        the fluid's warm start and the state's densities and pressures, the fluid-cloth contact's kept
+        candidates, emitters, clocks), for :meth:`restore`."""
         s = self.state
         snap = {"particles": [wp.clone(a) for a in (s.particle_q, s.particle_qd, self.model.particle_flags)],
                 "emitters": [e.save_state() for e in self.emitters], "time": self.time,
@@ -269,6 +270,10 @@ class SceneStepper:
             snap["world_time"] = wp.clone(self.world_time)
         if self.fluid is not None:
             snap["fluid"] = self.fluid.save_particle_state()
+            # the state's densities and pressures: DFSPH's next step starts from the last one's
+            snap["sph"] = [wp.clone(a) for a in (s.sph.density, s.sph.pressure)]
+        if self.fluid_cloth is not None:
+            snap["fluid_cloth"] = self.fluid_cloth.save_state()
         return snap
 
     def restore(self, snap: dict) -> None:
@@ -288,7 +293,11 @@ class SceneStepper:
             wp.copy(self.world_time, snap["world_time"])
         if "fluid" in snap:
             self.fluid.restore_particle_state(snap["fluid"])
+            for dst, src in zip((s.sph.density, s.sph.pressure), snap["sph"], strict=True):
+                wp.copy(dst, src)
         self._sync_contacts()
+        if "fluid_cloth" in snap:
+            self.fluid_cloth.restore_state(snap["fluid_cloth"])
 
     def reset_worlds(self, mask, emitter_offsets=None) -> None:
         """Start the worlds where ``mask`` (host, one per world) is true over, after the caller has put their

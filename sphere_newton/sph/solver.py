@@ -868,15 +868,21 @@ class SolverSPH(SolverBase, CouplingInterface):
         self.stats.assign(stats.reshape(-1))
 
     def save_particle_state(self) -> list:
-        """Device copies of the per-particle state the pressure method carries from step to step (warm
-        starts; nothing for WCSPH and PCISPH), for :meth:`restore_particle_state`: rolling a model back to a
-        saved ``State`` then repeats the steps exactly."""
-        return [wp.clone(a) for a in self.method.carried]
+        """Device copies of the state the fluid carries from step to step (the pressure method's warm starts and
+        DFSPH's last substep lengths, the float statistics the next substep's length is chosen from), for
+        :meth:`restore_particle_state`: rolling a model back to a saved ``State`` then repeats the steps
+        exactly."""
+        return [wp.clone(a) for a in self._carried()]
 
     def restore_particle_state(self, saved: list) -> None:
         """Put back what :meth:`save_particle_state` returned."""
-        for dst, src in zip(self.method.carried, saved, strict=True):
+        for dst, src in zip(self._carried(), saved, strict=True):
             wp.copy(dst, src)
+
+    def _carried(self) -> list[wp.array]:
+        # the float statistics too: the next substep's length reads the last one's (its CFL bound, density
+        # error, iteration cap)
+        return self.method.carried + self.method.carried_global + [self.stats]
 
     def reset_particles(self, mask) -> None:
         """Forget the carried per-particle state (warm starts) of the particles where ``mask`` (host array, one

@@ -204,6 +204,9 @@ class PressureMethod(ABC):
         n = max(solver.model.particle_count, 1)
         self.carried: list[wp.array] = [wp.zeros(n, dtype=float, device=solver.model.device)
                                         for _ in range(self.carried_count)]
+        self.carried_global: list[wp.array] = []
+        """Other arrays the method carries from step to step, not per particle (saved and restored with
+        :attr:`carried`, kept by :meth:`reset`)."""
 
     @classmethod
     def option_fields(cls) -> list:

@@ -225,6 +225,7 @@ class DFSPH(PressureMethod):
         self.v_pred = wp.zeros(n, dtype=wp.vec3, device=device)
         self._wall_factor = wp.zeros(n, dtype=float, device=device)
         self._last_dt = wp.zeros(2, dtype=float, device=device)  # the substep of each solve's last start
+        self.carried_global = [self._last_dt]
         o = options
         inf = float("inf")
         self.density_rule = stop_rule(o.tolerance, o.max_error, o.min_iterations, o.max_iterations)
