@@ -6,7 +6,9 @@ at equal particle count (the fluid, its emitters and colliders unchanged), host-
         --frames 20 --warmup 3 --out /tmp/coupled_cost.json
 
 ``sheet`` is a hand-authored coupled scene (a water block falling onto a cloth pinned at its corners in a
-box tank, :func:`sphere_newton.scene.sheet.build_sheet`). For each scene and each of ``coupled`` / ``fluid
+box tank, :func:`sphere_newton.scene.sheet.build_sheet`); a scene given as a USD path is loaded with
+:func:`~sphere_newton.scene.load_usd` at ``--particles`` (``benchmarks/scenes/tank_cloth_crate.usda``: a
+hand-authored USD stage with fluid, cloth, a rigid crate and a mesh collider). For each scene and each of ``coupled`` / ``fluid
 only`` it prints frames/s, fluid substeps per frame and lock-step pieces per frame; the ratio is fluid-only frames/s over coupled frames/s.
 The two runs of a pair step their frames in turn (each frame timed on its own), so the load of a shared machine
 falls on both alike.
@@ -27,7 +29,7 @@ import warp as wp
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sphere_newton.coupling import SceneStepper  # noqa: E402
-from sphere_newton.scene import make_scene  # noqa: E402
+from sphere_newton.scene import load_usd, make_scene  # noqa: E402
 from sphere_newton.scene.sheet import build_sheet  # noqa: E402
 from sphere_newton.sph import SolverSPH  # noqa: E402
 
@@ -37,10 +39,14 @@ def make_run(name: str, particles: int, device, capture: bool, coupled: bool):
     if name == "sheet":
         _, fluid, stepper = build_sheet(particles, device, capture, coupled)
         return fluid, stepper
-    scene = make_scene(name, particles=particles, device=device, capture=capture)
+    if name.endswith((".usda", ".usdc", ".usd")):
+        scene = load_usd(name, particles=particles, device=device, capture=capture)
+    else:
+        scene = make_scene(name, particles=particles, device=device, capture=capture)
     if coupled:
         return scene.fluid, scene.stepper
-    # the same model (cloth particles stay, unstepped, and are no fluid), a fresh fluid solver without hooks
+    # the same model (cloth particles stay, unstepped, and are no fluid; bodies stay where they are, as
+    # colliders), a fresh fluid solver without hooks
     fluid = SolverSPH(scene.model, scene.fluid.config)
     old = scene.stepper
     return fluid, SceneStepper(scene.model, fluid=fluid, frame_dt=old.frame_dt, capture=capture,
@@ -121,7 +127,7 @@ def main(argv=None) -> int:
     if args.breakdown:
         for name in args.scenes:
             for key, ms in breakdown(name, args.particles, args.device, args.frames, args.warmup).items():
-                print(f"{name:10s} {key:40s} {ms:8.1f} ms/frame", flush=True)
+                print(f"{Path(name).stem:10s} {key:40s} {ms:8.1f} ms/frame", flush=True)
         return 0
     captures = {"yes": [True], "no": [False], "both": [False, True]}[args.capture]
     rows = []
@@ -131,13 +137,13 @@ def main(argv=None) -> int:
             for coupled in (True, False):
                 r = pair[coupled]
                 rows.append(r)
-                print(f"{name:10s} {'coupled' if coupled else 'fluid only':10s} captured={capture!s:5s} "
+                print(f"{Path(name).stem:10s} {'coupled' if coupled else 'fluid only':10s} captured={capture!s:5s} "
                       f"{r['fluid_particles']:6d} fluid  {r['frames_per_second']:7.3f} frames/s  "
                       f"{r['substeps_per_frame']:5.1f} substeps/frame  {r['pieces_per_frame']:5.1f} pieces/frame",
                       flush=True)
             ratio = pair[False]["frames_per_second"] / pair[True]["frames_per_second"]
             pair[True]["cost_ratio"] = ratio
-            print(f"{name:10s} coupled cost ratio (fluid-only frames/s / coupled frames/s): {ratio:.2f}", flush=True)
+            print(f"{Path(name).stem:10s} coupled cost ratio (fluid-only frames/s / coupled frames/s): {ratio:.2f}", flush=True)
     if args.out:
         Path(args.out).write_text(json.dumps(rows, indent=1, default=lambda v: v.item()
                                              if isinstance(v, np.generic) else str(v)))
