@@ -564,6 +564,24 @@ def side_restored(a: ContactPass, t: int, xo: wp.vec3, xn: wp.vec3, band: float)
 
 
 @wp.func
+def repair_triangle(a: ContactPass, i: int, t: int, xo: wp.vec3, x0: wp.vec3, xn: wp.vec3, r: float, band: float,
+                    sweep: int, moved: int, first: int):
+    """:func:`repair_particle`'s step for one nearby triangle ``t``: the particle, now at ``xn``, put back on its
+    side if its path crosses ``t``. Returns (its position, whether a sweep moved it, the first triangle the
+    unmoved path crosses)."""
+    x = xn
+    m = moved
+    f = first
+    if near(a, t, x0, r) and crossing_of(a, i, t, xo, xn):
+        if sweep == 0 and moved == 0 and first < 0:
+            f = t
+        x = side_restored(a, t, xo, xn, band)
+        if wp.length(x - xn) > 0.0:
+            m = 1
+    return x, m, f
+
+
+@wp.func
 def repair_particle(a: ContactPass, i: int, mode: int, count: int) -> bool:
     """After the side passes: a fluid particle whose path still passes through a triangle (the passes share each
     correction among the contacts at a vertex, Jacobi-style, and can stop short where the cloth folds or has
@@ -590,25 +608,13 @@ def repair_particle(a: ContactPass, i: int, mode: int, count: int) -> bool:
         moved = int(0)
         if reuse:
             for s in range(a.cand_n[i]):
-                t = a.cand[i * CAND_SLOTS + s]
-                if near(a, t, x0, r) and crossing_of(a, i, t, xo, xn):
-                    if sweep == 0 and moved == 0 and first < 0:
-                        first = t
-                    xr = side_restored(a, t, xo, xn, band)
-                    if wp.length(xr - xn) > 0.0:
-                        moved = 1
-                    xn = xr
+                xn, moved, first = repair_triangle(a, i, a.cand[i * CAND_SLOTS + s], xo, x0, xn, r, band, sweep,
+                                                   moved, first)
         else:
             query = wp.hash_grid_query(a.grid, x0, r)
             t = int(0)
             while wp.hash_grid_query_next(query, t):
-                if near(a, t, x0, r) and crossing_of(a, i, t, xo, xn):
-                    if sweep == 0 and moved == 0 and first < 0:
-                        first = t
-                    xr = side_restored(a, t, xo, xn, band)
-                    if wp.length(xr - xn) > 0.0:
-                        moved = 1
-                    xn = xr
+                xn, moved, first = repair_triangle(a, i, t, xo, x0, xn, r, band, sweep, moved, first)
         if moved == 0:
             break
     a.x[i] = xn
@@ -940,16 +946,18 @@ class FluidClothCoupling:
         if self.tri_count:
             wp.copy(self.x_before_cloth, state.particle_q)
 
+    def _carried(self) -> tuple[wp.array, ...]:
+        """What the contact carries from one resolve to the next besides the state: the CPU's kept candidate
+        triangles and the cloth's travel."""
+        return self.cand, self.cand_n, self.cand_x, self.cand_xo, self.cand_r, self.cand_travel, self.cloth_travel
+
     def save_state(self) -> list[wp.array]:
-        """Copies of what the contact carries from one resolve to the next besides the state (the CPU's kept
-        candidate triangles, the cloth's travel), for :meth:`restore_state`."""
-        return [wp.clone(a) for a in (self.cand, self.cand_n, self.cand_x, self.cand_xo, self.cand_r,
-                                      self.cand_travel, self.cloth_travel)]
+        """Copies of :meth:`_carried`, for :meth:`restore_state`."""
+        return [wp.clone(a) for a in self._carried()]
 
     def restore_state(self, saved: list[wp.array]) -> None:
         """Put back what :meth:`save_state` copied: the resolves after it repeat exactly."""
-        for dst, src in zip((self.cand, self.cand_n, self.cand_x, self.cand_xo, self.cand_r, self.cand_travel,
-                             self.cloth_travel), saved, strict=True):
+        for dst, src in zip(self._carried(), saved, strict=True):
             wp.copy(dst, src)
 
     def reset_reference(self, state: newton.State) -> None:

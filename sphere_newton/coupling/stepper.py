@@ -269,9 +269,7 @@ class SceneStepper:
         if self.world_time is not None:
             snap["world_time"] = wp.clone(self.world_time)
         if self.fluid is not None:
-            snap["fluid"] = self.fluid.save_particle_state()
-            # the state's densities and pressures: DFSPH's next step starts from the last one's
-            snap["sph"] = [wp.clone(a) for a in (s.sph.density, s.sph.pressure)]
+            snap["fluid"] = self.fluid.save_particle_state(s)
         if self.fluid_cloth is not None:
             snap["fluid_cloth"] = self.fluid_cloth.save_state()
         return snap
@@ -292,9 +290,7 @@ class SceneStepper:
         if "world_time" in snap:
             wp.copy(self.world_time, snap["world_time"])
         if "fluid" in snap:
-            self.fluid.restore_particle_state(snap["fluid"])
-            for dst, src in zip((s.sph.density, s.sph.pressure), snap["sph"], strict=True):
-                wp.copy(dst, src)
+            self.fluid.restore_particle_state(snap["fluid"], s)
         self._sync_contacts()
         if "fluid_cloth" in snap:
             self.fluid_cloth.restore_state(snap["fluid_cloth"])

@@ -867,22 +867,26 @@ class SolverSPH(SolverBase, CouplingInterface):
         stats[0, int(F_BAD_VALUE)] = 0.0
         self.stats.assign(stats.reshape(-1))
 
-    def save_particle_state(self) -> list:
+    def save_particle_state(self, state: newton.State | None = None) -> list:
         """Device copies of the state the fluid carries from step to step (the pressure method's warm starts and
-        DFSPH's last substep lengths, the float statistics the next substep's length is chosen from), for
+        DFSPH's last substep lengths, the float statistics the next substep's length is chosen from) and, with
+        ``state``, its densities and pressures (DFSPH's next step starts from the last one's), for
         :meth:`restore_particle_state`: rolling a model back to a saved ``State`` then repeats the steps
         exactly."""
-        return [wp.clone(a) for a in self._carried()]
+        return [wp.clone(a) for a in self._carried(state)]
 
-    def restore_particle_state(self, saved: list) -> None:
-        """Put back what :meth:`save_particle_state` returned."""
-        for dst, src in zip(self._carried(), saved, strict=True):
+    def restore_particle_state(self, saved: list, state: newton.State | None = None) -> None:
+        """Put back what :meth:`save_particle_state` returned (the same ``state``, or None, as it was given)."""
+        for dst, src in zip(self._carried(state), saved, strict=True):
             wp.copy(dst, src)
 
-    def _carried(self) -> list[wp.array]:
+    def _carried(self, state: newton.State | None) -> list[wp.array]:
         # the float statistics too: the next substep's length reads the last one's (its CFL bound, density
         # error, iteration cap)
-        return self.method.carried + self.method.carried_global + [self.stats]
+        arrays = self.method.carried + self.method.carried_global + [self.stats]
+        if state is not None:
+            arrays += [state.sph.density, state.sph.pressure]
+        return arrays
 
     def reset_particles(self, mask) -> None:
         """Forget the carried per-particle state (warm starts) of the particles where ``mask`` (host array, one
