@@ -70,7 +70,7 @@ def measure_pair(name: str, particles: int, device, capture: bool, frames: int, 
             stepper.step()  # synchronises the device at its end
             wall[coupled] += time.perf_counter() - t0
             if stepper.lockstep is not None:
-                pieces[coupled] += stepper.lockstep.pieces * stepper.substeps
+                pieces[coupled] += stepper.lockstep.pieces
     rows = {}
     for coupled, (fluid, stepper) in runs.items():
         rows[coupled] = {

@@ -132,8 +132,16 @@ def test_lockstep_piece_count_follows_the_cfl_bound_the_device_saw():
                                  (2.2e-3, 1, 10),  # 9.1 needed (10 with the margin): below 95% of 12, fewer
                                  (2.4e-4, 1, 92),  # 83.3 needed (91.7 with the margin): more
                                  (2.45e-4, 1, 92),  # 81.6 needed (89.8 with the margin): within 95%, kept
-                                 (5.0e-3, 1, 5),   # 4 needed: fewer
+                                 (5.0e-3, 1, 4),   # dt_max (a cap, not a CFL bound): 4 pieces of 5 ms, no margin
+                                 (4.9e-3, 1, 5),   # a CFL bound under the cap: 4.08 needed, 4.49 with the margin
                                  (0.0, 1, 5)]:     # no bound seen (no fluid stepped): kept
         lock.watch.assign(np.array([dt_cfl, most], np.float32))
         lock.update()
         assert lock.pieces == pieces, (dt_cfl, most, lock.pieces)
+    # a frame of 8 coupled steps (bodies, or the USD physics scene's step) takes at least 8 pieces, and otherwise
+    # as many as the fluid needs in the whole frame (not a multiple of 8)
+    lock = LockStep(fluid, 0.02, min_pieces=8)
+    for dt_cfl, pieces in [(4.0e-3, 8), (2.0e-3, 11), (1.6e-3, 14)]:
+        lock.watch.assign(np.array([dt_cfl, 1], np.float32))
+        lock.update()
+        assert lock.pieces == pieces, (dt_cfl, lock.pieces)

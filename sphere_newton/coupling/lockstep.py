@@ -1,17 +1,22 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Lock-step pieces: how many equal pieces a coupled step is cut into, so the fluid takes one CFL substep per
+"""Lock-step pieces: how many equal pieces a coupled frame is cut into, so the fluid takes one CFL substep per
 piece and the cloth steps after each, with no host read inside a frame.
 
 A frame's pieces all have the same length, known when the frame is recorded (the cloth and the emitters take
-it as a plain float, so the frame can be captured). Inside a piece the fluid still decides its substeps on the
-device (``SolverSPH.step``: a device loop, or on CUDA one unrolled substep per piece): a piece longer than the
-CFL bound is split there, never taken whole. After each piece a one-thread kernel records the smallest CFL
-bound and the most fluid substeps a piece took (or, unrolled, asked for); after the frame :meth:`LockStep.update`
-reads those two numbers (one host read, between frames) and picks the next frame's count: the fewest pieces
-each 10% shorter than the smallest CFL bound (a piece split in two steps the cloth once for two fluid substeps,
-and on CUDA an unrolled piece cannot be split at all), at least one more if a piece was split, and fewer only
-when the bound asks for less than 95% of them (a captured frame is recorded again when the count changes, unless
-the stepper kept one of that count).
+it as a plain float, so the frame can be captured); each piece is one coupled step (fluid, cloth, bodies). There
+are at least as many pieces as the scene's coupled steps a frame (``min_pieces``: the rigid bodies' or the
+physics scene's step is a longest step, not a step count), and otherwise as few as the fluid needs: a frame of
+10 coupled steps whose fluid needs 12 substeps takes 12 pieces, not 20. Inside a piece the fluid still decides
+its substeps on the device (``SolverSPH.step``: a device loop, or on CUDA one unrolled substep per piece): a
+piece longer than the CFL bound is split there, never taken whole. After each piece a one-thread kernel records
+the smallest CFL bound and the most fluid substeps a piece took (or, unrolled, asked for); after the frame
+:meth:`LockStep.update` reads those two numbers (one host read, between frames) and picks the next frame's
+count: the fewest pieces each 10% shorter than the smallest CFL bound (a piece split in two steps the cloth
+once for two fluid substeps, and on CUDA an unrolled piece cannot be split at all), at least one more if a
+piece was split, and fewer only when the bound asks for less than 95% of them (a captured frame is recorded
+again when the count changes, unless the stepper kept one of that count). The margin is for a bound that falls
+within the frame; where the smallest bound was the fluid's ``dt_max`` (a cap the scene set, e.g. the USD
+physics scene's step, not a CFL bound that can fall) the pieces are ``dt_max`` long, with no margin.
 """
 
 from __future__ import annotations
@@ -46,37 +51,43 @@ def watch_piece(status: wp.array[wp.int32], stats: wp.array[wp.float32], watch: 
 
 
 class LockStep:
-    """The piece count of a fluid-cloth coupled step (see the module doc).
+    """The piece count of a fluid-cloth coupled frame (see the module doc).
 
     Args:
         fluid: The fluid solver (its ``status`` / ``stats`` are read on the device after each piece).
-        step_dt: The coupled step [s] the pieces divide.
+        frame_dt: The time [s] the pieces divide (a frame).
         margin: Each piece this many times shorter than the smallest CFL bound of the last frame.
+        min_pieces: The fewest pieces (the scene's coupled steps a frame).
     """
 
-    def __init__(self, fluid, step_dt: float, margin: float = MARGIN):
+    def __init__(self, fluid, frame_dt: float, margin: float = MARGIN, min_pieces: int = 1):
         self.fluid = fluid
-        self.step_dt = float(step_dt)
+        self.frame_dt = float(frame_dt)
         self.margin = float(margin)
+        self.min_pieces = int(min_pieces)
         cfg = fluid.config
         # before any substep the bound is the WCSPH step (the iteration cap of the incompressible methods starts
         # there too, SolverSPH)
         dt0 = min(cfg.dt_max, cfg.cfl * fluid.spacing / fluid.speed_of_sound)
         self.pieces = self._target(dt0)
-        """Equal pieces per coupled step."""
+        """Equal pieces per frame."""
         self.watch = wp.zeros(2, dtype=float, device=fluid.model.device)
         """Device: smallest CFL bound of the frame's pieces [s], most fluid substeps in one piece."""
 
     def _target(self, dt_cfl: float) -> int:
-        """The fewest equal pieces each at least ``margin`` times shorter than ``dt_cfl``. (The margin is taken
-        on the bound itself, not on the rounded-up count: a bound of 5 ms in a 16.7 ms step asks for 3.33
+        """The fewest equal pieces, at least :attr:`min_pieces`, each at least ``margin`` times shorter than
+        ``dt_cfl`` (or, where ``dt_cfl`` is the fluid's ``dt_max`` cap, at most ``dt_max`` long). (The margin is
+        taken on the bound itself, not on the rounded-up count: a bound of 5 ms in a 16.7 ms frame asks for 3.33
         pieces, 3.67 with the margin, so 4 pieces of 4.2 ms, not 5.)"""
-        need = self.margin * self.step_dt / dt_cfl
-        return int(min(MAX_PIECES, max(1, math.ceil(need - 1.0e-6))))
+        dt_max = float(self.fluid.config.dt_max)
+        need = self.frame_dt / dt_max
+        if dt_cfl < dt_max * (1.0 - 1.0e-6):
+            need = max(need, self.margin * self.frame_dt / dt_cfl)
+        return int(min(MAX_PIECES, max(self.min_pieces, math.ceil(need - 1.0e-6))))
 
     @property
     def piece_dt(self) -> float:
-        return self.step_dt / self.pieces
+        return self.frame_dt / self.pieces
 
     def begin_frame(self) -> None:
         wp.launch(reset_watch, dim=1, inputs=[self.watch], device=self.watch.device)

@@ -55,9 +55,9 @@ class SceneStepper:
     steps, and inside each of its substeps the fluid-cloth contact corrects the fluid's predicted positions
     and moves the cloth by the reaction (:class:`FluidClothCoupling`) while the fluid's push on the bodies is
     accumulated (:class:`FluidRigidCoupling`); the cloth steps (and the contacts are resolved for its motion);
-    the bodies step under the fluid's wrench. With fluid-cloth coupling the coupled step is cut into equal
-    pieces, about one fluid CFL substep each (lock-step: the cloth steps after every fluid substep,
-    :class:`~.lockstep.LockStep`); the piece count is recorded with the frame and chosen again between frames
+    the bodies step under the fluid's wrench. With fluid-cloth coupling the frame is cut into equal pieces
+    instead, each a coupled step of about one fluid CFL substep, and at least ``substeps`` of them (lock-step:
+    the cloth steps after every fluid substep, :class:`~.lockstep.LockStep`); the piece count is recorded with the frame and chosen again between frames
     from what the device saw. Emitters run on a device clock. So every frame, coupled and emitting ones
     included, can be captured: nothing inside a frame reads the device from the host.
 
@@ -73,7 +73,8 @@ class SceneStepper:
         capture: Capture each frame's step in a graph (CUDA graph on GPUs; Warp's CPU capture on CPU) and
             replay it; results equal the uncaptured step.
         substeps: Coupled steps per frame, each of ``frame_dt / substeps`` (with
-            ``SPHConfig.adaptive_dt=False`` this is the fixed fluid time step).
+            ``SPHConfig.adaptive_dt=False`` this is the fixed fluid time step); with lock-step the fewest pieces
+            a frame (each piece is a coupled step: the bodies step at least this often).
         cloth: The cloth solver (:class:`~sphere_newton.cloth.SolverClothXPBD`) or ``None``.
         rigid: The rigid-body solver (e.g. ``newton.solvers.SolverMuJoCo``) or ``None``.
         emitters: :class:`~sphere_newton.scene.emitter.Emitter` objects to run before each step, all on the
@@ -91,9 +92,9 @@ class SceneStepper:
         fixed_cloth_substep: With lock-step, the cloth keeps one substep length whatever the piece count: an
             inextensible cloth solved by a fixed number of sweeps is as stiff as its substep is short, and a
             piece count rising while it is loaded released more energy than loading stored (docs/coupling.md,
-            the sheet). An int ``M``: ``M`` cloth substeps per coupled step (choose at least the most pieces
-            the fluid will take; a frame with more pieces gives each piece one substep). True: ``M`` =
-            ``config.substeps`` x the first frame's piece count (the WCSPH bound: safe, but for an
+            the sheet). An int ``M``: ``M`` cloth substeps per ``frame_dt / substeps`` (choose at least the most
+            pieces the fluid will take; a frame with more pieces gives each piece one substep). True: ``M`` =
+            ``config.substeps`` x the first frame's pieces per coupled step (the WCSPH bound: safe, but for an
             incompressible fluid several times the pieces it later takes, and as many times the cloth's cost).
             False or 0: ``config.substeps`` a piece.
         contact_approach_only: :class:`FluidClothCoupling`'s ``approach_only`` (default on: a contact's
@@ -153,11 +154,11 @@ class SceneStepper:
                 self.fluid_cloth = FluidClothCoupling(fluid, cloth, iterations=contact_iterations,
                                                       approach_only=contact_approach_only)
                 fluid.substep_hooks.append(self.fluid_cloth)
-                self.lockstep = LockStep(fluid, self.frame_dt / substeps)
+                self.lockstep = LockStep(fluid, self.frame_dt, min_pieces=substeps)
                 if fixed_cloth_substep is True:
                     # the cloth's substep is fixed for the run (see _simulate): config.substeps per piece of the
                     # first frame's count (the WCSPH bound, above what an incompressible fluid later asks for)
-                    self.cloth_substeps = cloth.config.substeps * self.lockstep.pieces
+                    self.cloth_substeps = cloth.config.substeps * math.ceil(self.lockstep.pieces / substeps)
                 elif fixed_cloth_substep:
                     self.cloth_substeps = int(fixed_cloth_substep)
                 if capture and model.device.is_cuda:
@@ -329,31 +330,33 @@ class SceneStepper:
                 self._coupled_step(dt)
             return
         # lock-step: the cloth steps after every fluid substep (the cloth must move with the velocity the
-        # contacts gave it before the fluid touches it again): equal pieces of about one CFL substep
+        # contacts gave it before the fluid touches it again): equal pieces of about one CFL substep, at least
+        # one a coupled step, each a whole coupled step (fluid, cloth, bodies)
         # With fixed_cloth_substep the cloth keeps one substep length, dt / cloth_substeps, whatever the piece
         # count: an XPBD cloth with
         # inextensible (zero-compliance) constraints and a fixed number of sweeps is as stiff as its substep is
         # short (the sweeps' correction per substep, over h^2), so a piece count that rises while the cloth is
         # loaded (the fluid speeds up, the CFL bound falls) would stiffen a stretched cloth and release more
         # energy than loading it stored (docs/coupling.md). Piece k takes floor((k + 1) M / p) - floor(k M / p)
-        # substeps (M cloth substeps, p pieces per coupled step): the cloth is within one substep of the fluid
-        # and meets it exactly at the end of every coupled step. More pieces than M: one substep per piece.
-        lock.step_dt = dt
+        # substeps (M cloth substeps a frame, p pieces): the cloth is within one substep of the fluid and meets
+        # it exactly at the end of the frame. More pieces than M: one substep per piece.
+        lock.frame_dt = self.frame_dt
+        lock.min_pieces = self.substeps
+        lock.pieces = max(lock.pieces, self.substeps)
         lock.begin_frame()
         h = lock.piece_dt
         p = lock.pieces
         if not self.cloth_substeps:
-            for _ in range(self.substeps * p):
+            for _ in range(p):
                 self._coupled_step(h)
                 lock.after_piece()
             return
-        m = max(self.cloth_substeps, p)
-        hc = dt / m
-        for _ in range(self.substeps):
-            for k in range(p):
-                n = (k + 1) * m // p - k * m // p
-                self._coupled_step(h, cloth_steps=(n, hc))  # n >= 1: m >= p
-                lock.after_piece()
+        m = max(self.cloth_substeps * self.substeps, p)
+        hc = self.frame_dt / m
+        for k in range(p):
+            n = (k + 1) * m // p - k * m // p
+            self._coupled_step(h, cloth_steps=(n, hc))  # n >= 1: m >= p
+            lock.after_piece()
 
     @property
     def graph(self):
