@@ -57,8 +57,8 @@ class SceneStepper:
     accumulated (:class:`FluidRigidCoupling`); the cloth steps (and the contacts are resolved for its motion);
     the bodies step under the fluid's wrench. With fluid-cloth coupling the frame is cut into equal pieces
     instead, each a coupled step of about one fluid CFL substep, and at least ``substeps`` of them (lock-step:
-    the cloth steps after every fluid substep, :class:`~.lockstep.LockStep`); the piece count is recorded with the frame and chosen again between frames
-    from what the device saw. Emitters run on a device clock. So every frame, coupled and emitting ones
+    the cloth steps after every fluid substep, :class:`~.lockstep.LockStep`); the piece count is recorded with
+    the frame and chosen again between frames from what the device saw. Emitters run on a device clock. So every frame, coupled and emitting ones
     included, can be captured: nothing inside a frame reads the device from the host.
 
     :meth:`step` advances a frame; :meth:`advance` a given time in a given number of coupled steps (a batch of
