@@ -8,8 +8,9 @@ at equal particle count (the fluid, its emitters and colliders unchanged), host-
 ``sheet`` is a hand-authored coupled scene (a water block falling onto a cloth pinned at its corners in a
 box tank, :func:`sphere_newton.scene.sheet.build_sheet`); a scene given as a USD path is loaded with
 :func:`~sphere_newton.scene.load_usd` at ``--particles`` (``benchmarks/scenes/tank_cloth_crate.usda``: a
-hand-authored USD stage with fluid, cloth, a rigid crate and a mesh collider). For each scene and each of ``coupled`` / ``fluid
-only`` it prints frames/s, fluid substeps per frame and lock-step pieces per frame; the ratio is fluid-only frames/s over coupled frames/s.
+hand-authored USD stage with fluid, cloth, a rigid crate and a mesh collider). For each scene and each of
+``coupled`` / ``fluid only`` it prints frames/s, fluid substeps per frame and lock-step pieces per frame; the
+ratio is fluid-only frames/s over coupled frames/s.
 The two runs of a pair step their frames in turn (each frame timed on its own), so the load of a shared machine
 falls on both alike.
 ``--breakdown`` times the parts of host-stepped coupled frames instead (ms per frame).
@@ -143,7 +144,8 @@ def main(argv=None) -> int:
                       flush=True)
             ratio = pair[False]["frames_per_second"] / pair[True]["frames_per_second"]
             pair[True]["cost_ratio"] = ratio
-            print(f"{Path(name).stem:10s} coupled cost ratio (fluid-only frames/s / coupled frames/s): {ratio:.2f}", flush=True)
+            print(f"{Path(name).stem:10s} coupled cost ratio (fluid-only frames/s / coupled frames/s): {ratio:.2f}",
+                  flush=True)
     if args.out:
         Path(args.out).write_text(json.dumps(rows, indent=1, default=lambda v: v.item()
                                              if isinstance(v, np.generic) else str(v)))

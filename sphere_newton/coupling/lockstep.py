@@ -89,7 +89,14 @@ class LockStep:
     def piece_dt(self) -> float:
         return self.frame_dt / self.pieces
 
-    def begin_frame(self) -> None:
+    def begin_frame(self, frame_dt: float | None = None, min_pieces: int | None = None) -> None:
+        """Before a frame's pieces: the frame and the fewest pieces as the stepper has them now (a viewer or a
+        fixed step may change them between frames; the count rises to ``min_pieces`` at once), the watch reset."""
+        if frame_dt is not None:
+            self.frame_dt = float(frame_dt)
+        if min_pieces is not None:
+            self.min_pieces = int(min_pieces)
+            self.pieces = max(self.pieces, self.min_pieces)
         wp.launch(reset_watch, dim=1, inputs=[self.watch], device=self.watch.device)
 
     def after_piece(self) -> None:

@@ -58,8 +58,9 @@ class SceneStepper:
     the bodies step under the fluid's wrench. With fluid-cloth coupling the frame is cut into equal pieces
     instead, each a coupled step of about one fluid CFL substep, and at least ``substeps`` of them (lock-step:
     the cloth steps after every fluid substep, :class:`~.lockstep.LockStep`); the piece count is recorded with
-    the frame and chosen again between frames from what the device saw. Emitters run on a device clock. So every frame, coupled and emitting ones
-    included, can be captured: nothing inside a frame reads the device from the host.
+    the frame and chosen again between frames from what the device saw. Emitters run on a device clock. So every
+    frame, coupled and emitting ones included, can be captured: nothing inside a frame reads the device from the
+    host.
 
     :meth:`step` advances a frame; :meth:`advance` a given time in a given number of coupled steps (a batch of
     worlds on fixed steps, as the Gymnasium environments run), with a hook before each step (kinematic
@@ -340,10 +341,7 @@ class SceneStepper:
         # energy than loading it stored (docs/coupling.md). Piece k takes floor((k + 1) M / p) - floor(k M / p)
         # substeps (M cloth substeps a frame, p pieces): the cloth is within one substep of the fluid and meets
         # it exactly at the end of the frame. More pieces than M: one substep per piece.
-        lock.frame_dt = self.frame_dt
-        lock.min_pieces = self.substeps
-        lock.pieces = max(lock.pieces, self.substeps)
-        lock.begin_frame()
+        lock.begin_frame(self.frame_dt, self.substeps)
         h = lock.piece_dt
         p = lock.pieces
         if not self.cloth_substeps:
