@@ -12,7 +12,7 @@ import warp as wp
 from .particles import ACTIVE, is_fluid
 from .smoothing import kernel_w
 
-__all__ = ["ACTIVE", "FluidParams", "is_fluid", "mirrored_gradient", "self_density", "wall_pressure_accel",
+__all__ = ["ACTIVE", "FluidParams", "is_fluid", "mirrored_gradient", "pressure_weight", "self_density", "wall_pressure_accel",
            "wall_support_accel"]
 
 
@@ -61,14 +61,22 @@ def self_density(m: float, p: FluidParams) -> float:
 
 
 @wp.func
-def wall_support_accel(pressure: float, rho: float, rho0: float, support: wp.vec3, g: wp.vec3, h: float) -> wp.vec3:
-    """Hydrostatic wall-pressure acceleration ``-(rho0/rho) M_wall g``, weighted by how much pressure the
-    particle carries (none in a splash, all below one support radius of depth)."""
+def pressure_weight(pressure: float, rho: float, g: wp.vec3, h: float) -> float:
+    """How much pressure a particle carries, ``clamp(p / (rho |g| h), 0, 1)``: none in a splash, all below one
+    support radius of depth (1 without gravity)."""
     gmag = wp.length(g)
     if gmag <= 0.0:
+        return 1.0
+    return wp.clamp(pressure / (rho * gmag * h), 0.0, 1.0)
+
+
+@wp.func
+def wall_support_accel(pressure: float, rho: float, rho0: float, support: wp.vec3, g: wp.vec3, h: float) -> wp.vec3:
+    """Hydrostatic wall-pressure acceleration ``-(rho0/rho) M_wall g``, weighted by how much pressure the
+    particle carries (:func:`pressure_weight`)."""
+    if wp.length(g) <= 0.0:
         return wp.vec3(0.0)
-    weight = wp.clamp(pressure / (rho * gmag * h), 0.0, 1.0)
-    return -(weight * rho0 / rho) * support
+    return -(pressure_weight(pressure, rho, g, h) * rho0 / rho) * support
 
 
 @wp.func

@@ -513,8 +513,6 @@ class SolverSPH(SolverBase, CouplingInterface):
         p.alpha = config.viscosity_alpha
         p.xsph_eps = config.xsph_epsilon
         self.boundary_model.configure(p, self.spacing)
-        if not method_cls.mirrors_walls:
-            p.wall_mirror = 0  # the method keeps the hydrostatic term along the walls (PressureMethod.mirrors_walls)
         p.nu = config.kinematic_viscosity
         p.wall_weight = wall_layer_weight(config.kernel, self.support_ratio)
         p.sound_cfl = 1 if method_cls.explicit else 0

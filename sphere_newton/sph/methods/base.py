@@ -187,10 +187,6 @@ class PressureMethod(ABC):
     limited by the velocity and the iteration-count cap."""
     two_way_rigid: ClassVar[bool] = False
     """It gives the wall reaction two-way rigid coupling needs (:meth:`wall_pressure_factor`)."""
-    mirrors_walls: ClassVar[bool] = True
-    """It takes a boundary model's mirroring walls (``wall_mirror``,
-    :func:`~sphere_newton.sph.params.wall_pressure_accel`); a method without it keeps the hydrostatic gradient
-    along the walls whatever the model."""
     hydrostatic_tolerance: ClassVar[float] = 0.001
     """The mean density error it holds in the hydrostatic validation."""
     validation_overrides: ClassVar[dict] = {}

@@ -6,15 +6,25 @@ Per substep, with the non-pressure acceleration ``a_np`` fixed, iterate:
 1. predict ``x*_i = x_i + dt (v_i + dt (a_np + a_p))``;
 2. predicted density ``rho*_i`` at x* (fluid neighbours plus the wall integral);
 3. ``p_i <- max(p_i + delta_i (rho*_i - rho0), 0)`` with
-   ``delta_i = 1 / (dt^2 (2 m_i^2 sum_lattice |grad W|^2 / rho0^2 + |grad gamma_i|^2))``: the lattice term of
-   Solenthaler and Pajarola plus the wall's own response (without it the iteration overshoots at walls);
-4. ``a_p = -sum_j m_j (p_i + p_j) / rho0^2 grad W_ij`` plus the mirrored wall term,
+   ``delta_i = 1 / (dt^2 (2 m_i^2 sum_lattice |grad W|^2 / rho0^2 + grad gamma_i . (I - T_i)^-1 grad gamma_i))``:
+   the lattice term of Solenthaler and Pajarola plus the wall's own response (without it the iteration
+   overshoots at walls), with mirroring walls amplified by ``(I - T_i)^-1`` (:func:`wall_response`);
+4. ``a_p = -sum_j m_j (p_i + p_j) / rho0^2 grad W_ij`` plus the wall terms (``params.wall_pressure_accel``),
 
 until the mean compression ``max(rho* - rho0, 0) / rho0`` is below ``pcisph_tolerance`` and the largest is
 below ``pcisph_max_error`` (at least ``pcisph_min_iterations``, at most ``pcisph_max_iterations``). The
 mean alone lets a few particles (a jet's tip pressed against a wall) compress by tens of percent while the
 mean is met. The loop runs on the device (``wp.capture_while``), so a captured step needs no host
 synchronisation.
+
+With mirroring walls the mirror is weighted by the pressure the particle carries (``params.pressure_weight``,
+as the hydrostatic term is), and ``delta_i`` includes the mirror's share of the particle's own push. Without
+both, a settled 250-particle column diverged: the top of the column closed in on its centre while the
+iteration, which starts every substep from zero pressure, ended with the pressures there clamped at zero
+(density 1.3 x rest at substep 530 with the share alone, 623 with the weight alone). The likely reason is
+that unweighted, the particles of the free surface beside a wall are pushed by their neighbours' mirrored
+pressure while their own is still zero. Weighted, the mirror acts fully on every particle deeper than one
+support radius; the other methods take it unweighted.
 """
 
 from __future__ import annotations
@@ -27,7 +37,7 @@ from ..boundary import Colliders, sample_colliders
 from ..diagnostics import F_DT, F_ERR_MAX, F_ERR_MEAN, F_ERR_SUM, S_ITER, S_ITER_TOTAL, launch_fold, stripe_add, \
     stripe_max
 from ..neighbors import TRAVERSAL_CELLS, CellGrid, cell_coords, cell_row, grid_point
-from ..params import FluidParams, wall_support_accel
+from ..params import FluidParams, pressure_weight, wall_pressure_accel
 from ..particles import FluidParticles, NeighborList, WallTerms, fluid_at
 from ..smoothing import kernel_grad, kernel_w, lattice_sums
 from .base import IterativeOptions, PressureMethod, begin_iterations, check_iterations, stop_rule
@@ -38,6 +48,20 @@ class PCISPHOptions(IterativeOptions):
     """PCISPH's stopping rule (``SPHConfig.pcisph_*``)."""
 
     min_iterations: int = 3
+
+
+@wp.func
+def wall_response(params: FluidParams, grad: wp.vec3, tangent: wp.mat33) -> float:
+    """How the wall terms' density answers the particle's own pressure: ``|grad gamma|^2``, or with mirroring
+    walls ``grad gamma . (I - T)^-1 grad gamma``.
+
+    The fluid's kernel gradients sum to about ``-rho0 grad gamma`` beside a wall, so the mirror's share of the
+    particle's own pressure (``params.wall_pressure_accel``) pushes along ``T (I - T)^-1 grad gamma`` on top of
+    the wall's ``grad gamma``: beside an edge, where one wall's tangent is the other's normal, that is up to a
+    fifth more push than ``|grad gamma|^2`` predicts, and an iteration that ignores it overshoots there."""
+    if params.wall_mirror == 0 or wp.trace(tangent) <= 0.0:
+        return wp.dot(grad, grad)
+    return wp.dot(grad, wp.inverse(wp.identity(n=3, dtype=float) - tangent) * grad)
 
 
 @wp.kernel
@@ -117,7 +141,7 @@ def pcisph_correct_pressure(
     m = fp.mass[i]
     # density response to the particle's own pressure: the fluid (lattice) part and the wall's
     gw = walls.grad[i]
-    response = dt * dt * (2.0 * m * m * lattice_grad2 / (rho0 * rho0) + wp.dot(gw, gw))
+    response = dt * dt * (2.0 * m * m * lattice_grad2 / (rho0 * rho0) + wall_response(params, gw, walls.tangent[i]))
     delta = 1.0 / response
     fp.pressure[i] = wp.max(fp.pressure[i] + delta * (rho - rho0), 0.0)
     err = wp.max(rho - rho0, 0.0) / rho0
@@ -143,15 +167,22 @@ def pcisph_pressure_accel(
     rho0 = fp.rest_density[i]
     pr_i = fp.pressure[i] / (rho0 * rho0)
     a = wp.vec3(0.0)
+    variation = wp.vec3(0.0)
     n = nb.count.shape[0]
     for k in range(nb.count[i]):
         j = nb.ids[k * n + i]
         xij = xi - fp.x[j]
         rho0_j = fp.rest_density[j]
-        a -= fp.mass[j] * (pr_i + fp.pressure[j] / (rho0_j * rho0_j)) * kernel_grad(xij, params.h, params.kernel)
+        pr_j = fp.pressure[j] / (rho0_j * rho0_j)
+        grad = kernel_grad(xij, params.h, params.kernel)
+        a -= fp.mass[j] * (pr_i + pr_j) * grad
+        variation += fp.mass[j] * (pr_j - pr_i) * grad
     a -= pr_i * rho0 * walls.grad[i]  # the exact gradient of the wall's density term (boundary.py)
-    # no mirroring walls (mirrors_walls below): the hydrostatic term along the walls too
-    a += wall_support_accel(fp.pressure[i], rho0, rho0, walls.support[i], gravity[wp.max(fp.world[i], 0)], params.h)
+    # the mirror weighted by the pressure the particle carries, as the hydrostatic term is (PCISPH above)
+    g = gravity[wp.max(fp.world[i], 0)]
+    weight = pressure_weight(fp.pressure[i], rho0, g, params.h)
+    a += wall_pressure_accel(params, fp.pressure[i], rho0, rho0, walls.support[i], walls.tangent[i], g,
+                             weight * variation)
     accel_p[i] = a
 
 
@@ -162,9 +193,6 @@ class PCISPH(PressureMethod):
     Options = PCISPHOptions
     description = "predictive-corrective incompressible, iterated on predicted positions"
     validation_overrides = {"dt_max": 2.0e-3, "pcisph_tolerance": 5.0e-4}
-    mirrors_walls = False
-    """With mirroring walls the settled 250-particle column diverged (density above 1.3 x rest at substep 495;
-    cause not found), so PCISPH keeps the hydrostatic term along the walls."""
     style = ("tab:orange", "s", "--")
     profile_kernels = ("nonpressure_forces", "pcisph_predict", "pcisph_correct_pressure", "pcisph_pressure_accel")
 
