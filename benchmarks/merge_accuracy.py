@@ -4,8 +4,8 @@ into docs/accuracy.{json,csv}, the package's copy of the front, and the Pareto p
 
     python benchmarks/merge_accuracy.py path/to/accuracy.json [more.json ...]
 
-Runs of a card and case already in docs/ are replaced by the merged file's runs of that card and case (so a
-re-run of one case keeps the other case's runs).
+Runs of a card, case and method already in docs/ are replaced by the merged file's runs of that card, case and
+method (so a re-run of one case or one method keeps the others' runs).
 """
 
 from __future__ import annotations
@@ -28,8 +28,8 @@ def main(paths: list[str]) -> int:
     records = json.loads(path.read_text()) if path.exists() else []
     for p in paths:
         new = json.loads(Path(p).read_text())
-        keys = {(r["card"], r["case"]) for r in new}
-        records = [r for r in records if (r["card"], r["case"]) not in keys] + new
+        keys = {(r["card"], r["case"], r["method"]) for r in new}
+        records = [r for r in records if (r["card"], r["case"], r["method"]) not in keys] + new
     add_seconds_per_T(records)
     mark_pareto(records)
     fields = [*CSV_FIELDS, "command"]

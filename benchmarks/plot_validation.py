@@ -81,7 +81,8 @@ def main(argv=None) -> int:
 
     with open(out / "validation_runs.csv", "w", newline="") as f:
         keys = ["card", "case", "method", "particles", "spacing", "density_error_mean", "density_error_max",
-                "pressure_error_l2", "pressure_error_l2_particles", "surge_front_error_mean", "particles_lost",
+                "pressure_error_l2", "pressure_error_l2_particles", "surge_front_error_mean",
+                "column_height_error_mean", "particles_lost",
                 "wall_seconds", "passed"]
         w = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
         w.writeheader()

@@ -55,7 +55,8 @@ def main(argv=None) -> int:
                   "wall_seconds": time.perf_counter() - t0,
                   "command": "python benchmarks/validate_resolutions.py " + " ".join(sys.argv[1:])})
         records.append(r)
-        keys = [k for k in ("density_error_mean", "pressure_error_l2", "surge_front_error_mean") if k in r]
+        keys = [k for k in ("density_error_mean", "pressure_error_l2", "surge_front_error_mean",
+                            "column_height_error_mean") if k in r]
         print(card, case, method, r.get("particles"), {k: round(r[k], 5) for k in keys}, r.get("error", ""),
               f"{r['wall_seconds']:.1f}s", flush=True)
         out.parent.mkdir(parents=True, exist_ok=True)

@@ -23,7 +23,8 @@ from .accuracy import card_name, run_case
 DEFAULT_PARTICLES = {"cpu": (512, 1152, 2048, 4608, 8192), "cuda": (8192, 18432, 32768, 73728, 131072)}
 """Resolutions by device kind: about 2.25x the particles per step (spacing ratio 1.5 or 1.33 on the slab)."""
 CSV_FIELDS = ("card", "device_kind", "method", "config", "particles", "spacing", "particles_per_a", "error",
-              "error_max", "self_difference", "self_difference_rel", "difference_ratio", "seconds_per_T",
+              "error_max", "column_error", "self_difference", "self_difference_rel", "difference_ratio",
+              "seconds_per_T",
               "seconds_per_sim_second", "dt_mean", "particles_lost", "failure")
 
 
@@ -62,6 +63,7 @@ def convergence_study(
             row.update(particles=result["particles"], spacing=result["spacing"],
                        particles_per_a=result["column_width_a"] / result["spacing"],
                        error=result["surge_front_error_mean"], error_max=result["surge_front_error_max"],
+                       column_error=result.get("column_height_error_mean"),
                        seconds_per_T=result["seconds_per_T"], seconds_per_sim_second=result["seconds_per_sim_second"],
                        dt_mean=result["dt_mean"], particles_lost=result["particles_lost"], failure="",
                        **{k: result[k] for k in ("T", "Z_experiment", "Z_simulated", "T_series", "Z_series")})

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Martin & Moyce (1952) dam break: surge front Z = z/a against T = t sqrt(2g/a)."""
+"""Martin & Moyce (1952) dam break: surge front Z = z/a against T = t sqrt(2g/a), and the residual column's
+height at the back wall H = eta/(2a) against tau = t sqrt(g/a)."""
 
 from __future__ import annotations
 
@@ -13,14 +14,19 @@ from ..scene.scenes import make_scene
 from .timing import StepTimer
 
 SURGE_TABLE = "martin_moyce_1952/martin_moyce_1952_surge_n2_2_table.csv"
+COLUMN_TABLE = "martin_moyce_1952/martin_moyce_1952_column_height_n2_2_table.csv"
 T_MAX = 3.0
 """The error is taken at the tabulated stations with T <= T_MAX; runs go on to T_MAX + T_MARGIN."""
 T_MARGIN = 0.2
 GRAVITY = 9.81
 ERROR_MAX = 0.11
 """Pass bound of ``surge_front_error_mean``: the no-slip model with mirroring walls gives 8.8-10.2% from 512 to
-4608 particles (docs/validation.md; the gap to the experiment is built before T ~ 2, the column's release); the
+4608 particles (docs/validation.md; the gap to the experiment is built at the toe before T ~ 2; the column falls on time); the
 bound catches a regression, it is not the 5% goal."""
+COLUMN_ERROR_MAX = 0.06
+"""Pass bound of ``column_height_error_mean``: 4.8% at 512 particles to 3.2% at 8192 (DFSPH), 4.1-4.6% for
+every method at 2048 (docs/validation.md); the earlier wall-viscosity fit, whose front is within 4%, holds the
+column up and gives 8.9%."""
 VISCOSITY_ALPHA = 0.1
 
 
@@ -44,6 +50,11 @@ def _read_table(path: Path) -> np.ndarray:
 
 def surge_table() -> np.ndarray:
     return _read_table(validation_data_dir() / SURGE_TABLE)
+
+
+def column_table() -> np.ndarray:
+    """Martin & Moyce's residual column height: (tau, H) with tau = t sqrt(g/a), H = eta / (2a)."""
+    return _read_table(validation_data_dir() / COLUMN_TABLE)
 
 
 def time_scale(a: float, g: float = GRAVITY) -> float:
@@ -73,6 +84,26 @@ def front_error(times, fronts) -> dict:
         "Z_simulated": z_sim.tolist(),
     }
 
+def column_stations() -> np.ndarray:
+    """The tabulated (tau, H) points of the column height within the front's window, tau <= T_MAX / sqrt(2)."""
+    table = column_table()
+    return table[table[:, 0] <= T_MAX / math.sqrt(2.0)]
+
+
+def column_height_error(times, heights) -> dict:
+    """Compare a history of the column height at the back wall (``times`` in T, ``heights`` in H) with the
+    experiment at its tabulated times (:func:`column_stations`); as :func:`front_error`."""
+    table = column_stations()
+    h_sim = np.interp(table[:, 0] * math.sqrt(2.0), np.asarray(times), np.asarray(heights))
+    rel = np.abs(h_sim - table[:, 1]) / table[:, 1]
+    return {
+        "column_height_error_mean": float(rel.mean()),
+        "column_height_error_max": float(rel.max()),
+        "tau": table[:, 0].tolist(),
+        "H_experiment": table[:, 1].tolist(),
+        "H_simulated": h_sim.tolist(),
+    }
+
 
 def validate_dambreak(
     method: str = "wcsph", particles: int = 2000, device: str | None = None, progress=None,
@@ -81,7 +112,11 @@ def validate_dambreak(
     """Collapse a column a x 2a and track the surge front (the farthest fluid particle's leading edge).
 
     ``surge_front_error_mean`` is the mean of |Z_sim - Z_exp| / Z_exp over the tabulated points with
-    T <= 3, Z_sim interpolated at the measured arrival times T. The case runs with artificial viscosity
+    T <= 3, Z_sim interpolated at the measured arrival times T. ``column_height_error_mean`` is the same for the
+    height of the residual column at the back wall (the top of the particles within one spacing of it, H =
+    eta/(2a)) against Martin & Moyce's table at tau = t sqrt(g/a) <= 3/sqrt(2). ``passed``: both within their
+    bounds (:data:`ERROR_MAX`, :data:`COLUMN_ERROR_MAX`) and no particle lost. The case runs with artificial
+    viscosity
     alpha = 0.1 unless told otherwise (docs/validation.md gives the sensitivity to alpha). ``fixed_dt``,
     ``dt_mean`` and ``seconds_per_sim_second`` as in :func:`validate_hydrostatic`; ``seconds_per_T`` is the
     wall-clock cost per unit of T, a cost that compares across column sizes and solvers.
@@ -93,7 +128,7 @@ def validate_dambreak(
     tscale = time_scale(a)
     t_end = (T_MAX + T_MARGIN) / tscale
     frames = int(math.ceil(t_end / scene.frame_dt))
-    times, fronts = [0.0], [1.0]
+    times, fronts, heights = [0.0], [1.0], [1.0]
     for frame in range(frames):
         timer.step()
         if progress:
@@ -101,9 +136,13 @@ def validate_dambreak(
         x = scene.state.particle_q.numpy()
         active = (scene.model.particle_flags.numpy() & 1) != 0
         front = (x[active, 0].max() + 0.5 * scene.spacing) / a
+        back = active & (x[:, 0] < scene.spacing)
+        height = (x[back, 2].max() + 0.5 * scene.spacing) / (2.0 * a) if back.any() else 0.0
         times.append((frame + 1) * scene.frame_dt * tscale)
         fronts.append(float(front))
+        heights.append(float(height))
     errors = front_error(times, fronts)
+    column = column_height_error(times, heights)
     timing = timer.summary()
     timing["seconds_per_T"] = timing["seconds_per_sim_second"] / tscale  # wall seconds per unit of T
     lost = scene.fluid.particles_lost
@@ -116,6 +155,8 @@ def validate_dambreak(
         "wall_viscosity": list(scene.info["wall_viscosity"]),
         "surge_front_error_mean": errors["surge_front_error_mean"],
         "surge_front_error_max": errors["surge_front_error_max"],
+        "column_height_error_mean": column["column_height_error_mean"],
+        "column_height_error_max": column["column_height_error_max"],
         "particles_lost": int(lost),
         **timing,
         "T": errors["T"],
@@ -123,6 +164,11 @@ def validate_dambreak(
         "Z_simulated": errors["Z_simulated"],
         "T_series": times,
         "Z_series": fronts,
+        "tau": column["tau"],
+        "H_experiment": column["H_experiment"],
+        "H_simulated": column["H_simulated"],
+        "H_series": heights,
     }
-    result["passed"] = bool(result["surge_front_error_mean"] <= ERROR_MAX and lost == 0)
+    result["passed"] = bool(result["surge_front_error_mean"] <= ERROR_MAX
+                            and result["column_height_error_mean"] <= COLUMN_ERROR_MAX and lost == 0)
     return result
