@@ -606,7 +606,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         records = kept + records
     add_seconds_per_T(records)
     mark_pareto(records)
-    cmd = "sphere-newton bench accuracy" + (f" --device {args.device}" if args.device else "")
+    cmd = "sphere-newton " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["bench"] else "sphere-newton bench accuracy"
     for r in records:
         r.setdefault("command", cmd)
     fields = [*CSV_FIELDS, "command"]
@@ -614,8 +614,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     report.write_json(previous, records)
     if out.resolve() == FRONT_CSV.parents[3] / "docs":  # a source checkout's docs: refresh the shipped copy
         report.write_csv(FRONT_CSV, records, fields)
-    print(report.format_table(records, ["card", "case", "method", "particles", "error", "seconds_per_sim_second",
-                                        "seconds_per_T", "dt_mean", "pareto"]))
+    print(report.format_table(records, ["card", "case", "method", "particles", "error", "column_error",
+                                        "seconds_per_sim_second", "seconds_per_T", "dt_mean", "pareto"]))
     if report.plot_pareto(records, out / "accuracy_pareto.png"):
         print(f"wrote {out / 'accuracy_pareto.png'}")
     if args.json:

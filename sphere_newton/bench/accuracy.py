@@ -34,8 +34,11 @@ RESOLUTIONS = {
 }
 PEER_RESOLUTIONS = {"cpu": (2048, 7200, 16200), "cuda": (32768, 131072, 524288)}
 ALL_METHODS = (*METHODS, *PEERS)
-CSV_FIELDS = ("card", "device_kind", "case", "method", "particles", "error", "error_metric", "seconds_per_sim_second",
-              "seconds_per_T", "dt_mean", "pressure_iterations_per_substep", "particles_lost", "failure", "pareto")
+CSV_FIELDS = ("card", "device_kind", "case", "method", "particles", "error", "error_metric", "column_error",
+              "seconds_per_sim_second", "seconds_per_T", "dt_mean", "pressure_iterations_per_substep", "particles_lost",
+              "failure", "pareto")
+"""``column_error``: the dam break's second measurement, the residual column at the back wall
+(``column_height_error_mean``); the chart's third panel, not part of the front."""
 
 
 def run_case(case: str, method: str, particles: int, device: str | None = None, **config) -> dict:
@@ -97,7 +100,8 @@ def accuracy_sweep(
                     rec.update(particles=result["particles"], error=result[ERROR_METRIC[case]],
                                seconds_per_sim_second=result["seconds_per_sim_second"], dt_mean=result["dt_mean"],
                                pressure_iterations_per_substep=result["pressure_iterations_per_substep"],
-                               particles_lost=result["particles_lost"], failure="")
+                               particles_lost=result["particles_lost"], failure="",
+                               column_error=result.get("column_height_error_mean"))
                 rec["wall_seconds"] = time.perf_counter() - start
                 add_seconds_per_T([rec])
                 records.append(rec)

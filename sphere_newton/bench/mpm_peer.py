@@ -10,7 +10,8 @@ collider walls plus a projection of the particles back into the tank. Its step k
 The geometry and the measurement are ours (:func:`~sphere_newton.scene.scenes.build_dambreak`,
 :func:`~sphere_newton.validation.dambreak.validate_dambreak`): a column a x 2a at our particle spacing for the
 same particle count, in a tank 6a long, a slab 4 particles deep between frictionless sides; the front is the
-farthest particle's leading edge, compared at the tabulated stations T <= 3. This is a reference, not one of our
+farthest particle's leading edge, compared at the tabulated stations T <= 3, and the residual column at the back
+wall as ours (``column_height_error_mean``). This is a reference, not one of our
 methods: ``--accuracy`` never selects it (:mod:`sphere_newton.scene.front`).
 """
 
@@ -130,6 +131,12 @@ class MPMDamBreak:
         """Z = (farthest particle's x + half a spacing) / a."""
         return float((self.state_0.particle_q.numpy()[:, 0].max() + 0.5 * self.spacing) / self.a)
 
+    def column_height(self) -> float:
+        """H = (top of the particles within one spacing of the back wall + half a spacing) / (2a), as ours."""
+        x = self.state_0.particle_q.numpy()
+        back = x[:, 0] < self.spacing
+        return float((x[back, 2].max() + 0.5 * self.spacing) / (2.0 * self.a)) if back.any() else 0.0
+
 
 def run_mpm_dambreak(particles: int = 2048, device: str | None = None,
                      progress: Callable[[int, int], None] | None = None) -> dict:
@@ -141,7 +148,7 @@ def run_mpm_dambreak(particles: int = 2048, device: str | None = None,
     :class:`~sphere_newton.sph.SimulationDivergedError`, which the sweeps record as the run's failure."""
     sim = MPMDamBreak(particles, device)
     frames = math.ceil((dambreak.T_MAX + dambreak.T_MARGIN) / 0.1 - 1e-9)
-    times, fronts = [0.0], [sim.front()]
+    times, fronts, heights = [0.0], [sim.front()], [sim.column_height()]
     wall = 0.0
     for frame in range(frames):
         wp.synchronize_device(sim.model.device)
@@ -152,12 +159,14 @@ def run_mpm_dambreak(particles: int = 2048, device: str | None = None,
             wall += time.perf_counter() - start
         times.append((frame + 1) * sim.frame_dt * sim.time_scale)
         fronts.append(sim.front())
+        heights.append(sim.column_height())
         if not math.isfinite(fronts[-1]):  # recorded as a failure by the sweep, as our methods' divergences are
             raise SimulationDivergedError((frame + 1) * sim.substeps, "non-finite particle position", "newton_mpm",
                                           ("nan",))
         if progress:
             progress(frame + 1, frames)
     errors = dambreak.front_error(times, fronts)
+    column = dambreak.column_height_error(times, heights)
     x = sim.state_0.particle_q.numpy()
     tol = sim.voxel_size
     inside = np.all((x > -tol) & (x < np.asarray(sim.tank) + tol), axis=1)
@@ -171,6 +180,8 @@ def run_mpm_dambreak(particles: int = 2048, device: str | None = None,
         "column_width_a": sim.a,
         "surge_front_error_mean": errors["surge_front_error_mean"],
         "surge_front_error_max": errors["surge_front_error_max"],
+        "column_height_error_mean": column["column_height_error_mean"],
+        "column_height_error_max": column["column_height_error_max"],
         "particles_lost": int(np.count_nonzero(~inside)),
         "sim_time": frames * sim.frame_dt,
         "substeps_total": frames * sim.substeps,
@@ -183,4 +194,8 @@ def run_mpm_dambreak(particles: int = 2048, device: str | None = None,
         "Z_simulated": errors["Z_simulated"],
         "T_series": times,
         "Z_series": fronts,
+        "tau": column["tau"],
+        "H_experiment": column["H_experiment"],
+        "H_simulated": column["H_simulated"],
+        "H_series": heights,
     }

@@ -110,10 +110,15 @@ def plot_pareto(records: list[dict], path: Path) -> bool:
     if plt is None:
         return False
     cases = sorted({r["case"] for r in records})
-    fig, axes = plt.subplots(1, len(cases), figsize=(6.5 * len(cases), 4.8), squeeze=False)
-    for ax, case in zip(axes[0], cases, strict=True):
+    # one panel per case on its own error; the dam break's second measurement, where recorded, in a third
+    panels = [(case, "error") for case in cases]
+    if any(r.get("column_error") not in (None, "") for r in records if r["case"] == "dambreak"):
+        panels.insert(cases.index("dambreak") + 1, ("dambreak", "column_error"))
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4.8), squeeze=False)
+    for ax, (case, key) in zip(axes[0], panels, strict=True):
         cost, cost_label = cost_axis(case)
-        rows = [r for r in records if r["case"] == case and r.get("error") is not None and r.get(cost) is not None]
+        rows = [{**r, "error": float(r[key])} for r in records
+                if r["case"] == case and r.get(key) not in (None, "") and r.get(cost) is not None]
         for r in rows:
             color, marker = (PEER_STYLE.get(r["method"]) or METHOD_STYLE[r["method"]])[:2]
             gpu = r["device_kind"] == "cuda"
@@ -135,8 +140,10 @@ def plot_pareto(records: list[dict], path: Path) -> bool:
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel(cost_label)
-        ax.set_ylabel("surge-front error [%]" if case == "dambreak" else "density error [%]")
-        ax.set_title(f"{case}: filled = CPU, hollow = GPU (labels: particles)")
+        ax.set_ylabel({"error": "surge-front error [%]" if case == "dambreak" else "density error [%]",
+                       "column_error": "residual-column error [%]"}[key])
+        ax.set_title(f"{case}{': residual column' if key == 'column_error' else ''}: filled = CPU, hollow = GPU "
+                     "(labels: particles)", fontsize=9)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7)
     return _save(plt, fig, path)
