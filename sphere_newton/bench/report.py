@@ -173,6 +173,10 @@ def plot_convergence(rows: list[dict], path: Path) -> bool:
     diff = [r for r in ok if r.get("self_difference_rel") is not None]
     right.plot([r["particles_per_a"] for r in diff], [100 * r["self_difference_rel"] for r in diff], "s--",
                label="|Z_n - Z_(n-1)| / Z_n (self-convergence)")
+    column = [r for r in ok if r.get("column_error") is not None]
+    if column:
+        right.plot([r["particles_per_a"] for r in column], [100 * r["column_error"] for r in column], "^:",
+                   label="residual column against the experiment (mean relative)")
     right.set_xscale("log")
     right.set_yscale("log")
     right.set_xlabel("particles per column width a (a / spacing)")
