@@ -24,8 +24,8 @@ ERROR_MAX = 0.11
 4608 particles (docs/validation.md; the gap to the experiment is built at the toe before T ~ 2; the column falls on time); the
 bound catches a regression, it is not the 5% goal."""
 COLUMN_ERROR_MAX = 0.06
-"""Pass bound of ``column_height_error_mean``: 4.8% at 512 particles to 3.2% at 8192 (DFSPH), 4.1-4.6% for
-every method at 2048 (docs/validation.md); the earlier wall-viscosity fit, whose front is within 4%, holds the
+"""Pass bound of ``column_height_error_mean``: 4.8% at 512 particles to 3.2% at 8192 (DFSPH), 5.3% to 3.8% from
+512 to 4608 (WCSPH), 4.1-4.6% for every method at 2048 (docs/validation.md); the earlier wall-viscosity fit, whose front is within 4%, holds the
 column up and gives 8.9%."""
 VISCOSITY_ALPHA = 0.1
 
