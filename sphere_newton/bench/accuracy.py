@@ -38,7 +38,7 @@ CSV_FIELDS = ("card", "device_kind", "case", "method", "particles", "error", "er
               "seconds_per_sim_second", "seconds_per_T", "dt_mean", "pressure_iterations_per_substep", "particles_lost",
               "failure", "pareto")
 """``column_error``: the dam break's second measurement, the residual column at the back wall
-(``column_height_error_mean``); the chart's third panel, not part of the front."""
+(``column_height_error_mean``); a panel of its own on the chart, not part of the front."""
 
 
 def run_case(case: str, method: str, particles: int, device: str | None = None, **config) -> dict:
