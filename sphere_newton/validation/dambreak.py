@@ -68,14 +68,20 @@ def stations() -> np.ndarray:
     return table[table[:, 0] <= T_MAX]
 
 
+def _interpolated_errors(at_T, measured, times, values) -> tuple[np.ndarray, np.ndarray]:
+    """A history (``times`` in T, increasing) interpolated at the stations ``at_T``, and its relative errors
+    against ``measured`` there."""
+    simulated = np.interp(at_T, np.asarray(times), np.asarray(values))
+    return simulated, np.abs(simulated - measured) / measured
+
+
 def front_error(times, fronts) -> dict:
     """Compare a front history (``times`` in T, ``fronts`` in Z, increasing T) with the experiment.
 
     Z_sim is interpolated at the tabulated arrival times T <= :data:`T_MAX`; ``surge_front_error_mean`` is the
     mean of |Z_sim - Z_exp| / Z_exp over them (``_max`` their largest)."""
     table = stations()
-    z_sim = np.interp(table[:, 0], np.asarray(times), np.asarray(fronts))
-    rel = np.abs(z_sim - table[:, 1]) / table[:, 1]
+    z_sim, rel = _interpolated_errors(table[:, 0], table[:, 1], times, fronts)
     return {
         "surge_front_error_mean": float(rel.mean()),
         "surge_front_error_max": float(rel.max()),
@@ -83,6 +89,7 @@ def front_error(times, fronts) -> dict:
         "Z_experiment": table[:, 1].tolist(),
         "Z_simulated": z_sim.tolist(),
     }
+
 
 def column_stations() -> np.ndarray:
     """The tabulated (tau, H) points of the column height within the front's window, tau <= T_MAX / sqrt(2)."""
@@ -94,8 +101,7 @@ def column_height_error(times, heights) -> dict:
     """Compare a history of the column height at the back wall (``times`` in T, ``heights`` in H) with the
     experiment at its tabulated times (:func:`column_stations`); as :func:`front_error`."""
     table = column_stations()
-    h_sim = np.interp(table[:, 0] * math.sqrt(2.0), np.asarray(times), np.asarray(heights))
-    rel = np.abs(h_sim - table[:, 1]) / table[:, 1]
+    h_sim, rel = _interpolated_errors(table[:, 0] * math.sqrt(2.0), table[:, 1], times, heights)
     return {
         "column_height_error_mean": float(rel.mean()),
         "column_height_error_max": float(rel.max()),
