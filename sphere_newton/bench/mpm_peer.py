@@ -128,14 +128,12 @@ class MPMDamBreak:
             self.state_0, self.state_1 = self.state_1, self.state_0
 
     def front(self) -> float:
-        """Z = (farthest particle's x + half a spacing) / a."""
-        return float((self.state_0.particle_q.numpy()[:, 0].max() + 0.5 * self.spacing) / self.a)
+        """Z, measured as ours (:func:`~sphere_newton.validation.dambreak.front_position`)."""
+        return dambreak.front_position(self.state_0.particle_q.numpy(), self.spacing, self.a)
 
     def column_height(self) -> float:
-        """H = (top of the particles within one spacing of the back wall + half a spacing) / (2a), as ours."""
-        x = self.state_0.particle_q.numpy()
-        back = x[:, 0] < self.spacing
-        return float((x[back, 2].max() + 0.5 * self.spacing) / (2.0 * self.a)) if back.any() else 0.0
+        """H, measured as ours (:func:`~sphere_newton.validation.dambreak.column_height`)."""
+        return dambreak.column_height(self.state_0.particle_q.numpy(), self.spacing, self.a)
 
 
 def run_mpm_dambreak(particles: int = 2048, device: str | None = None,

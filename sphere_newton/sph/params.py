@@ -12,8 +12,8 @@ import warp as wp
 from .particles import ACTIVE, is_fluid
 from .smoothing import kernel_w
 
-__all__ = ["ACTIVE", "FluidParams", "is_fluid", "mirrored_gradient", "pressure_weight", "self_density", "wall_pressure_accel",
-           "wall_support_accel"]
+__all__ = ["ACTIVE", "FluidParams", "is_fluid", "mirrored_gradient", "pressure_weight", "self_density",
+           "wall_pressure_accel", "wall_support_accel"]
 
 
 @wp.struct

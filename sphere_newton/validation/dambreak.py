@@ -21,12 +21,12 @@ T_MARGIN = 0.2
 GRAVITY = 9.81
 ERROR_MAX = 0.11
 """Pass bound of ``surge_front_error_mean``: the no-slip model with mirroring walls gives 8.8-10.2% from 512 to
-4608 particles (docs/validation.md; the gap to the experiment is built at the toe before T ~ 2; the column falls on time); the
-bound catches a regression, it is not the 5% goal."""
+4608 particles (docs/validation.md; the gap to the experiment is built at the toe before T ~ 2, the column falls
+on time); the bound catches a regression, it is not the 5% goal."""
 COLUMN_ERROR_MAX = 0.06
 """Pass bound of ``column_height_error_mean``: 4.8% at 512 particles to 3.2% at 8192 (DFSPH), 5.3% to 3.8% from
-512 to 4608 (WCSPH), 4.1-4.6% for every method at 2048 (docs/validation.md); the earlier wall-viscosity fit, whose front is within 4%, holds the
-column up and gives 8.9%."""
+512 to 4608 (WCSPH), 4.1-4.6% for every method at 2048 (docs/validation.md); the earlier wall-viscosity fit,
+whose front is within 4%, holds the column up and gives 8.9%."""
 VISCOSITY_ALPHA = 0.1
 
 
@@ -68,11 +68,19 @@ def stations() -> np.ndarray:
     return table[table[:, 0] <= T_MAX]
 
 
-def _interpolated_errors(at_T, measured, times, values) -> tuple[np.ndarray, np.ndarray]:
-    """A history (``times`` in T, increasing) interpolated at the stations ``at_T``, and its relative errors
-    against ``measured`` there."""
+def _station_errors(name: str, axis: str, symbol: str, table: np.ndarray, at_T, times, values) -> dict:
+    """A history (``times`` in T, increasing) interpolated at the tabulated stations (``at_T``, the table's
+    first column in T), against the table's second column: ``{name}_error_mean`` / ``_max`` of the relative
+    errors, and the stations (``axis``), ``{symbol}_experiment`` and ``{symbol}_simulated``."""
     simulated = np.interp(at_T, np.asarray(times), np.asarray(values))
-    return simulated, np.abs(simulated - measured) / measured
+    rel = np.abs(simulated - table[:, 1]) / table[:, 1]
+    return {
+        f"{name}_error_mean": float(rel.mean()),
+        f"{name}_error_max": float(rel.max()),
+        axis: table[:, 0].tolist(),
+        f"{symbol}_experiment": table[:, 1].tolist(),
+        f"{symbol}_simulated": simulated.tolist(),
+    }
 
 
 def front_error(times, fronts) -> dict:
@@ -81,14 +89,7 @@ def front_error(times, fronts) -> dict:
     Z_sim is interpolated at the tabulated arrival times T <= :data:`T_MAX`; ``surge_front_error_mean`` is the
     mean of |Z_sim - Z_exp| / Z_exp over them (``_max`` their largest)."""
     table = stations()
-    z_sim, rel = _interpolated_errors(table[:, 0], table[:, 1], times, fronts)
-    return {
-        "surge_front_error_mean": float(rel.mean()),
-        "surge_front_error_max": float(rel.max()),
-        "T": table[:, 0].tolist(),
-        "Z_experiment": table[:, 1].tolist(),
-        "Z_simulated": z_sim.tolist(),
-    }
+    return _station_errors("surge_front", "T", "Z", table, table[:, 0], times, fronts)
 
 
 def column_stations() -> np.ndarray:
@@ -101,14 +102,19 @@ def column_height_error(times, heights) -> dict:
     """Compare a history of the column height at the back wall (``times`` in T, ``heights`` in H) with the
     experiment at its tabulated times (:func:`column_stations`); as :func:`front_error`."""
     table = column_stations()
-    h_sim, rel = _interpolated_errors(table[:, 0] * math.sqrt(2.0), table[:, 1], times, heights)
-    return {
-        "column_height_error_mean": float(rel.mean()),
-        "column_height_error_max": float(rel.max()),
-        "tau": table[:, 0].tolist(),
-        "H_experiment": table[:, 1].tolist(),
-        "H_simulated": h_sim.tolist(),
-    }
+    return _station_errors("column_height", "tau", "H", table, table[:, 0] * math.sqrt(2.0), times, heights)
+
+
+def front_position(x: np.ndarray, spacing: float, a: float) -> float:
+    """Z: the farthest particle's leading edge (its centre + half a spacing) over a, ``x`` the particles."""
+    return float((x[:, 0].max() + 0.5 * spacing) / a)
+
+
+def column_height(x: np.ndarray, spacing: float, a: float) -> float:
+    """H: the top of the particles within one spacing of the back wall (x = 0; centre + half a spacing) over
+    the column's initial height 2a (0 when none is there)."""
+    back = x[:, 0] < spacing
+    return float((x[back, 2].max() + 0.5 * spacing) / (2.0 * a)) if back.any() else 0.0
 
 
 def validate_dambreak(
@@ -122,8 +128,7 @@ def validate_dambreak(
     height of the residual column at the back wall (the top of the particles within one spacing of it, H =
     eta/(2a)) against Martin & Moyce's table at tau = t sqrt(g/a) <= 3/sqrt(2). ``passed``: both within their
     bounds (:data:`ERROR_MAX`, :data:`COLUMN_ERROR_MAX`) and no particle lost. The case runs with artificial
-    viscosity
-    alpha = 0.1 unless told otherwise (docs/validation.md gives the sensitivity to alpha). ``fixed_dt``,
+    viscosity alpha = 0.1 unless told otherwise (docs/validation.md gives the sensitivity to alpha). ``fixed_dt``,
     ``dt_mean`` and ``seconds_per_sim_second`` as in :func:`validate_hydrostatic`; ``seconds_per_T`` is the
     wall-clock cost per unit of T, a cost that compares across column sizes and solvers.
     """
@@ -141,12 +146,9 @@ def validate_dambreak(
             progress(frame + 1, frames)
         x = scene.state.particle_q.numpy()
         active = (scene.model.particle_flags.numpy() & 1) != 0
-        front = (x[active, 0].max() + 0.5 * scene.spacing) / a
-        back = active & (x[:, 0] < scene.spacing)
-        height = (x[back, 2].max() + 0.5 * scene.spacing) / (2.0 * a) if back.any() else 0.0
         times.append((frame + 1) * scene.frame_dt * tscale)
-        fronts.append(float(front))
-        heights.append(float(height))
+        fronts.append(front_position(x[active], scene.spacing, a))
+        heights.append(column_height(x[active], scene.spacing, a))
     errors = front_error(times, fronts)
     column = column_height_error(times, heights)
     timing = timer.summary()
