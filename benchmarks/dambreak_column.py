@@ -8,6 +8,7 @@ experiment's clock started dT early):
 
     python benchmarks/dambreak_column.py --method dfsph --particles 2048
     python benchmarks/dambreak_column.py --method wcsph --particles 2000 --config boundary=pressure
+    python benchmarks/dambreak_column.py --walls ends-free
 """
 
 from __future__ import annotations
@@ -23,6 +24,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sphere_newton.cli import _config_value  # noqa: E402
 from sphere_newton.validation.dambreak import column_stations, stations, validate_dambreak  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from dambreak_slab_depth import NO_SLIP, set_no_slip  # noqa: E402
 
 
 def shifted_errors(result: dict, shift: float) -> tuple[float, float]:
@@ -41,8 +45,11 @@ def main() -> int:
     ap.add_argument("--particles", type=int, nargs="+", default=[2048])
     ap.add_argument("--config", nargs="*", default=[], metavar="KEY=VALUE", help="SPHConfig overrides")
     ap.add_argument("--shifts", type=float, nargs="+", default=[0.0, 0.1, 0.2, 0.3, 0.4], help="dT in T")
+    ap.add_argument("--walls", choices=sorted(NO_SLIP), default="default",
+                    help="no-slip faces (benchmarks/dambreak_slab_depth.py)")
     ap.add_argument("--device", default="cpu")
     args = ap.parse_args()
+    set_no_slip(args.walls)
     config = {}
     for item in args.config:
         key, sep, value = item.partition("=")
@@ -51,7 +58,7 @@ def main() -> int:
         config[key] = _config_value(value)
     for n in args.particles:
         r = validate_dambreak(method=args.method, particles=n, device=args.device, **config)
-        print(f"{args.method} {r['particles']} particles {config or ''}: front {100 * r['surge_front_error_mean']:.2f}%"
+        print(f"{args.method} {r['particles']} particles {config or ''} walls {args.walls}: front {100 * r['surge_front_error_mean']:.2f}%"
               f", column {100 * r['column_height_error_mean']:.2f}%")
         print("| tau | H experiment | H model |\n| --- | --- | --- |")
         for tau, h_exp, h_sim in zip(r["tau"], r["H_experiment"], r["H_simulated"]):

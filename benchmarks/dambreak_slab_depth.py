@@ -19,7 +19,20 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import sphere_newton.scene.scenes as scenes  # noqa: E402
 from sphere_newton.validation.dambreak import validate_dambreak  # noqa: E402
 
-NO_SLIP = {"default": None, "free": (False, False, False), "all": (True, True, True)}
+NO_SLIP = {"default": None, "free": (False, False, False), "all": (True, True, True),
+           "ends-free": (False, False, True)}
+"""The tank's no-slip faces (x: the end walls, y: the slab's sides, z: the floor) for ``--walls``."""
+
+
+def set_no_slip(walls: str) -> None:
+    """Build the dam break's tank with the no-slip faces ``NO_SLIP[walls]`` (``"default"``: the scene's own)."""
+    if NO_SLIP[walls] is None:
+        return
+    add = scenes.add_box_container
+
+    def add_box_container(b, center, size, wall_viscosity=None, no_slip=None, **kw):
+        return add(b, center, size, wall_viscosity=wall_viscosity, no_slip=NO_SLIP[walls], **kw)
+    scenes.add_box_container = add_box_container
 
 
 def main() -> int:
@@ -29,15 +42,10 @@ def main() -> int:
     ap.add_argument("--method", default="dfsph")
     ap.add_argument("--boundary", default="noslip", help="SPHConfig.boundary")
     ap.add_argument("--walls", choices=sorted(NO_SLIP), default="default",
-                    help="no-slip faces: the scene's (floor and end walls), none, or all six")
+                    help="no-slip faces: the scene's (floor and end walls), none, all six, or the floor only")
     ap.add_argument("--device", default="cpu")
     args = ap.parse_args()
-    if NO_SLIP[args.walls] is not None:
-        add = scenes.add_box_container
-
-        def add_box_container(b, center, size, wall_viscosity=None, no_slip=None, **kw):
-            return add(b, center, size, wall_viscosity=wall_viscosity, no_slip=NO_SLIP[args.walls], **kw)
-        scenes.add_box_container = add_box_container
+    set_no_slip(args.walls)
     print("| layers | particles | error | relative difference to the experiment at each station |")
     print("| --- | --- | --- | --- |")
     for layers in args.layers:
