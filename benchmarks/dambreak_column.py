@@ -58,8 +58,8 @@ def main() -> int:
         config[key] = _config_value(value)
     for n in args.particles:
         r = validate_dambreak(method=args.method, particles=n, device=args.device, **config)
-        print(f"{args.method} {r['particles']} particles {config or ''} walls {args.walls}: front {100 * r['surge_front_error_mean']:.2f}%"
-              f", column {100 * r['column_height_error_mean']:.2f}%")
+        print(f"{args.method} {r['particles']} particles {config or ''} walls {args.walls}: "
+              f"front {100 * r['surge_front_error_mean']:.2f}%, column {100 * r['column_height_error_mean']:.2f}%")
         print("| tau | H experiment | H model |\n| --- | --- | --- |")
         for tau, h_exp, h_sim in zip(r["tau"], r["H_experiment"], r["H_simulated"]):
             print(f"| {tau:.2f} | {h_exp:.2f} | {h_sim:.3f} |")
