@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from sphere_newton.validation.buoyancy import DEPTH, DENSITIES, SPACINGS, TANK, run_box  # noqa: E402
 from sphere_newton.validation.water_level import check_rulers  # noqa: E402
 
-BOX_FIELDS = ["method", "tank", "depth", "box_density", "spacing", "box_particles_tall", "particles", "draft_exact",
+BOX_FIELDS = ["method", "body_force", "tank", "depth", "box_density", "spacing", "box_particles_tall", "particles", "draft_exact",
               "draft", "draft_error_signed", "level", "level_pressure", "draft_pressure", "level_kernel", "bottom",
               "bottom_spread", "tilt_deg", "tilt_deg_max", "drift", "speed", "particles_lost", "wall_seconds"]
 RULER_FIELDS = ["particles", "spacing", "known_level", "volume_error", "pressure_error", "pressure_error_spacings",
@@ -55,6 +55,8 @@ def main(argv=None) -> int:
                    help="hydrostatic columns for the ruler check (default: 250 and 1024 particles)")
     p.add_argument("--tank", type=float, default=TANK, help=f"tank width and length [m] (default: {TANK:g})")
     p.add_argument("--depth", type=float, default=DEPTH, help=f"water depth before the box [m] (default: {DEPTH:g})")
+    p.add_argument("--body-force", default="surface", choices=("surface", "reaction"),
+                   help="how the box feels the water (FluidRigidCoupling; default: surface)")
     p.add_argument("--skip-rulers", action="store_true")
     p.add_argument("--out", default="docs/buoyancy_sweep.csv")
     p.add_argument("--ruler-out", default="docs/buoyancy_ruler.csv")
@@ -71,7 +73,7 @@ def main(argv=None) -> int:
         for rho in args.densities:
             start = time.perf_counter()
             r = run_box(rho, s, args.duration, device=device, method=args.method, tank=args.tank,
-                        depth=args.depth)
+                        depth=args.depth, body_force=args.body_force)
             r["method"] = args.method
             r["wall_seconds"] = time.perf_counter() - start
             _append(Path(args.out), BOX_FIELDS, r)

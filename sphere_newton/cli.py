@@ -144,6 +144,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="buoyancy: the box's density [kg/m^3] (default: a 500 and a 2000 kg/m^3 box).")
     val.add_argument("--spacing", type=_positive_float, default=None,
                      help="buoyancy: particle spacing [m], at most 0.02 (default: 0.02).")
+    val.add_argument("--body-force", choices=("surface", "reaction"), default=None,
+                     help="buoyancy: how the box feels the water: its pressure integrated over the box's surface "
+                          "(surface, the default) or the reaction of the fluid's wall force (reaction).")
 
     check = sub.add_parser("usdcheck", parents=[common],
                            help="Validate a USD file as usdchecker does (all UsdValidation validators).")
@@ -436,9 +439,10 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         kind = "cloth" if args.case in CLOTH_CASES else "coupled"
         if any(v is not None for v in (args.method, args.particles, args.accuracy, args.dt)):
             return _error(f"validate {args.case}: a {kind} case takes only --device and --json")
-        extra = {k: v for k, v in (("density", args.density), ("spacing", args.spacing)) if v is not None}
+        extra = {k: v for k, v in (("density", args.density), ("spacing", args.spacing),
+                                   ("body_force", args.body_force)) if v is not None}
         if extra and args.case != "buoyancy":
-            return _error(f"validate {args.case}: --density and --spacing are buoyancy's")
+            return _error(f"validate {args.case}: --density, --spacing and --body-force are buoyancy's")
         start = time.perf_counter()
         try:
             result = fixed_cases[args.case](device=args.device, **extra)
@@ -453,8 +457,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     if args.case not in CASES:
         names = sorted([*CASES, *fixed_cases])
         return _error(f"unknown validation case; available: {', '.join(names)}", args.case)
-    if args.density is not None or args.spacing is not None:
-        return _error(f"validate {args.case}: --density and --spacing are buoyancy's")
+    if args.density is not None or args.spacing is not None or args.body_force is not None:
+        return _error(f"validate {args.case}: --density, --spacing and --body-force are buoyancy's")
     if args.accuracy is not None:
         if args.method is not None or args.particles is not None:
             return _error("give either --accuracy or --method/--particles, not both")

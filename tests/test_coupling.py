@@ -46,15 +46,18 @@ def _free_flying_model():
     return model, body, fluid_ids, cloth_ids
 
 
+@pytest.mark.parametrize("body_force", ["reaction", "surface"])
 @pytest.mark.parametrize("method", ["wcsph", "dfsph", "iisph"])
-def test_momentum_exchange_is_equal_and_opposite(method):
-    """Fluid + cloth + body momentum is conserved (no external force) to 1% of what was exchanged: the body
-    gets the reaction of WCSPH's explicit wall force, or of DFSPH's two velocity solves."""
+def test_momentum_exchange_is_equal_and_opposite(method, body_force):
+    """Fluid + cloth + body momentum is conserved (no external force) to 1% of what was exchanged when the body
+    gets the reaction of WCSPH's explicit wall force, or of DFSPH's two velocity solves; the surface pressure
+    is not the fluid's exact reaction: within 10% (measured 0.4-7.7%, docs/coupling.md)."""
     model, body, fluid_ids, cloth_ids = _free_flying_model()
     fluid = SolverSPH(model, SPHConfig(method=method, speed_of_sound=20.0, viscosity_alpha=0.05))
     cloth = SolverClothXPBD(model, ClothConfig(damping=0.0, substeps=1, iterations=4))
     rigid = make_rigid_solver(model)
-    stepper = SceneStepper(model, fluid=fluid, frame_dt=1.0 / 60.0, cloth=cloth, rigid=rigid)
+    stepper = SceneStepper(model, fluid=fluid, frame_dt=1.0 / 60.0, cloth=cloth, rigid=rigid,
+                           body_force=body_force)
     mass_b = float(model.body_mass.numpy()[body])
 
     def totals():
@@ -72,7 +75,8 @@ def test_momentum_exchange_is_equal_and_opposite(method):
     assert exchanged_body > 0.02
     assert exchanged_cloth > 0.02
     drift = np.linalg.norm((f1 + c1 + b1) - (f0 + c0 + b0))
-    assert drift <= 0.01 * (exchanged_body + exchanged_cloth), (drift, exchanged_body, exchanged_cloth)
+    bound = 0.01 if body_force == "reaction" else 0.1
+    assert drift <= bound * (exchanged_body + exchanged_cloth), (drift, exchanged_body, exchanged_cloth)
     assert stepper.fluid_cloth.crossings == 0
 
 

@@ -1,11 +1,11 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Fluid <-> rigid bodies, two-way: the reaction of the fluid's wall force goes back into ``state.body_f``.
+"""Fluid <-> rigid bodies, two-way: the fluid's push on the bodies goes into ``state.body_f``.
 
 The fluid already feels body-attached shapes as walls (:mod:`sphere_newton.sph.boundary`, through
 ``state.body_q``). In every fluid substep, just before positions advance, :class:`FluidRigidCoupling` evaluates
 the wall acceleration ``a_ik`` the fluid solver gave particle ``i`` from each body shape ``k`` in that substep
-and adds the opposite impulse ``-m_i a_ik dt`` (force at the wall point ``x_i - d n``, torque about the body's
-COM) to the body:
+and sums the opposite impulse ``-m_i a_ik dt`` (force at the wall point ``x_i - d n``, torque about the body's
+COM), the **reaction** ``R``:
 
 ``a_ik = -kappa_i rho0 grad gamma_k`` plus the hydrostatic wall term, with the pressure method's wall factor
 ``kappa_i`` (``PressureMethod.wall_pressure_factor``; the solver evaluates it, ``SolverSPH.accumulate_wall_reaction``):
@@ -16,11 +16,22 @@ COM) to the body:
   wall term of the non-pressure forces (with the pressure they read);
 - IISPH: ``p_i/rho_i^2`` of the converged pressures.
 
+With ``body_force="reaction"`` the bodies get ``R``: over a coupled step the fluid and the bodies exchange exactly
+equal and opposite momentum, but how much of the fluid's pressure ``R`` passes on depends on how far the particle
+layer next to a face sits from it (a floating box rode 2-35% too deep, docs/validation.md, Buoyancy). With
+``body_force="surface"`` (the default) the coupling also integrates the fluid's pressure over each body's surface,
+``S`` (:mod:`sphere_newton.sph.body_surface`), and the body gets ``R + s (S - R)``: the correction ``S - R`` is
+the wall force's discretisation error, which the fluid does not take back, so it is kept **passive** by an energy
+tank per body (as in haptics' passivity control): the work ``W = (S - R) . v dt`` it would do on the body over
+the coming step (``v`` the body's twist now) is paid from what it has taken out before (``s = 1`` while ``W <= 0``,
+the tank filled by ``-W``; ``s = min(1, tank / W)`` otherwise). So the correction never adds energy to the scene
+(a box dropped on water gained 1.2% with it unchecked); at rest it applies in full. The fluid keeps ``-R``:
+the momentum it gives a body differs from the body's gain by the applied correction (docs/coupling.md).
+
 The fluid's last-resort wall contact (``advance_position``) adds what it takes out of particles touching a
 body (``SolverSPH.wall_contact_impulse``). After the fluid step the summed impulse divided by the step is the body
-wrench for the rigid solver's step (Newton's ``SolverMuJoCo``), so over a coupled step the fluid and the
-bodies exchange exactly equal and opposite momentum (the bodies react one step later: a lagged, explicit
-coupling).
+wrench for the rigid solver's step (Newton's ``SolverMuJoCo``; the bodies react one step later: a lagged,
+explicit coupling).
 """
 
 from __future__ import annotations
@@ -36,10 +47,50 @@ def impulse_to_wrench(
     impulse: wp.array[wp.spatial_vector],
     contact_impulse: wp.array[wp.spatial_vector],
     inv_dt: float,
+    applied: wp.array[wp.spatial_vector],
     body_f: wp.array[wp.spatial_vector],
 ):
     b = wp.tid()
-    body_f[b] = body_f[b] + (impulse[b] + contact_impulse[b]) * inv_dt
+    applied[b] = impulse[b] + contact_impulse[b]
+    body_f[b] = body_f[b] + applied[b] * inv_dt
+
+
+@wp.kernel
+def passive_surface_wrench(
+    reaction: wp.array[wp.spatial_vector],
+    surface: wp.array[wp.spatial_vector],
+    contact_impulse: wp.array[wp.spatial_vector],
+    body_qd: wp.array[wp.spatial_vector],
+    inv_dt: float,
+    tank: wp.array[float],
+    applied: wp.array[wp.spatial_vector],
+    body_f: wp.array[wp.spatial_vector],
+):
+    """The body's impulse ``R + s (S - R)`` (plus the wall contact's), ``s`` from the body's energy tank: the
+    correction may do positive work on the body only out of what it has taken out before."""
+    b = wp.tid()
+    correction = surface[b] - reaction[b]
+    qd = body_qd[b]
+    work = wp.dot(wp.spatial_top(correction), wp.spatial_top(qd)) + wp.dot(wp.spatial_bottom(correction),
+                                                                          wp.spatial_bottom(qd))
+    s = float(1.0)
+    if work <= 0.0:
+        tank[b] = tank[b] - work
+    elif tank[b] >= work:
+        tank[b] = tank[b] - work
+    else:
+        s = tank[b] / work
+        tank[b] = 0.0
+    applied[b] = reaction[b] + s * correction + contact_impulse[b]
+    body_f[b] = body_f[b] + applied[b] * inv_dt
+
+
+@wp.kernel
+def reset_tanks(body_world: wp.array[wp.int32], mask: wp.array[wp.int32], tank: wp.array[float]):
+    b = wp.tid()
+    w = body_world[b]
+    if w < 0 or mask[w] != 0:
+        tank[b] = 0.0
 
 
 class FluidRigidCoupling:
@@ -53,23 +104,40 @@ class FluidRigidCoupling:
     WCSPH, DFSPH and IISPH with the pressure boundary; PCISPH would need its iterated wall term per iteration).
     """
 
-    def __init__(self, fluid, model: newton.Model | None = None):
+    BODY_FORCES = ("surface", "reaction")
+
+    def __init__(self, fluid, model: newton.Model | None = None, body_force: str = "surface"):
         cfg = fluid.config
+        if body_force not in self.BODY_FORCES:
+            raise ValueError(f"body_force must be one of {self.BODY_FORCES}; got {body_force!r}")
         if not fluid.supports_two_way_rigid:
             raise ValueError(f"SPHConfig.method {cfg.method!r} with SPHConfig.boundary {cfg.boundary!r} gives no "
                              "wall reaction for two-way rigid coupling")
         if cfg.neighbor_search != "hashgrid":
             raise ValueError("SPHConfig.neighbor_search must be 'hashgrid' for coupling (particle order is shared)")
         self.fluid = fluid
+        self.body_force = body_force
         self.model = model = model or fluid.model
         if model.body_count == 0:
             raise ValueError("two-way rigid coupling needs a model with bodies")
-        self.impulse = wp.zeros(model.body_count, dtype=wp.spatial_vector, device=model.device)
+        device = model.device
+        self.impulse = wp.zeros(model.body_count, dtype=wp.spatial_vector, device=device)
+        """The reaction ``R`` of this coupled step so far (per body: force and torque about the COM, times dt)."""
+        self.surface_impulse = wp.zeros(model.body_count, dtype=wp.spatial_vector, device=device)
+        """The surface pressure's impulse ``S`` of this coupled step so far (``body_force="surface"``)."""
+        self.tank = wp.zeros(model.body_count, dtype=float, device=device)
+        """Per body: the energy [J] the surface correction has taken out and may give back."""
+        self.applied = wp.zeros(model.body_count, dtype=wp.spatial_vector, device=device)
+        """What the bodies got in the last coupled step (impulse, wall contact included)."""
         self.total_impulse = np.zeros(6)  # host sum over all coupled steps (diagnostic), see :meth:`apply`
         self.track_total = False
+        if body_force == "surface":
+            fluid.body_surface()  # host side, before any capture
 
     def before_advance(self, solver, view, body_q: wp.array) -> None:
         solver.accumulate_wall_reaction(view, body_q, self.impulse)
+        if self.body_force == "surface":
+            solver.accumulate_surface_pressure(view, body_q, self.surface_impulse)
 
     def after_advance(self, solver, view, body_q: wp.array) -> None:
         pass
@@ -77,13 +145,34 @@ class FluidRigidCoupling:
     def begin(self) -> None:
         """Start a coupled step: zero the impulse accumulators (ours and the fluid's wall contact's)."""
         self.impulse.zero_()
+        self.surface_impulse.zero_()
         self.fluid.reset_wall_contact_impulse()
 
     def apply(self, state: newton.State, dt: float) -> None:
         """Add the impulse the fluid gave the bodies during the last fluid step of ``dt`` as the wrench
-        ``impulse / dt`` to ``state.body_f`` (world frame, torque about the COM)."""
-        wp.launch(impulse_to_wrench, dim=self.model.body_count,
-                  inputs=[self.impulse, self.fluid.wall_contact_impulse, 1.0 / float(dt), state.body_f],
-                  device=self.model.device)
+        ``impulse / dt`` to ``state.body_f`` (world frame, torque about the COM): ``R``, or with the surface
+        body force ``R + s (S - R)`` (the module doc)."""
+        device = self.model.device
+        if self.body_force == "surface":
+            wp.launch(passive_surface_wrench, dim=self.model.body_count,
+                      inputs=[self.impulse, self.surface_impulse, self.fluid.wall_contact_impulse, state.body_qd,
+                              1.0 / float(dt), self.tank, self.applied, state.body_f], device=device)
+        else:
+            wp.launch(impulse_to_wrench, dim=self.model.body_count,
+                      inputs=[self.impulse, self.fluid.wall_contact_impulse, 1.0 / float(dt), self.applied,
+                              state.body_f], device=device)
         if self.track_total:
-            self.total_impulse += self.impulse.numpy().sum(axis=0) + self.fluid.wall_contact_impulse.numpy().sum(axis=0)
+            self.total_impulse += self.applied.numpy().sum(axis=0)
+
+    def save_state(self) -> wp.array:
+        """A device copy of the energy tanks (for :meth:`restore_state`)."""
+        return wp.clone(self.tank)
+
+    def restore_state(self, saved: wp.array) -> None:
+        wp.copy(self.tank, saved)
+
+    def reset_worlds(self, mask: wp.array) -> None:
+        """Empty the energy tanks of the bodies in the worlds where ``mask`` (device int32, one per world) is set
+        (and of the bodies of every world)."""
+        wp.launch(reset_tanks, dim=self.model.body_count, inputs=[self.model.body_world, mask, self.tank],
+                  device=self.model.device)

@@ -100,13 +100,16 @@ class SceneStepper:
             False or 0: ``config.substeps`` a piece.
         contact_approach_only: :class:`FluidClothCoupling`'s ``approach_only`` (default on: a contact's
             correction gives only the velocity that stops the approach).
+        body_force: How the bodies feel the fluid (:class:`FluidRigidCoupling`): ``"surface"``, the reaction of
+            the fluid's wall force corrected towards its pressure integrated over their surfaces (passively), or
+            ``"reaction"``, the reaction alone (exactly equal and opposite momentum).
     """
 
     def __init__(self, model: newton.Model, fluid=None, frame_dt: float = 1.0 / 60.0, capture: bool = False,
                  substeps: int = 1, cloth=None, rigid=None, emitters=(), two_way: bool = True,
                  contact_iterations: int = 3, rigid_substeps: int = 1, world_clocks: bool = False,
                  energy_bound: float | None = 0.01, fixed_cloth_substep: bool | int = False,
-                 contact_approach_only: bool = True):
+                 contact_approach_only: bool = True, body_force: str = "surface"):
         if not frame_dt > 0.0:
             raise ValueError(f"frame_dt must be positive; got {frame_dt!r}")
         for name, value in (("substeps", substeps), ("rigid_substeps", rigid_substeps)):
@@ -165,7 +168,7 @@ class SceneStepper:
                 if capture and model.device.is_cuda:
                     fluid.fixed_substeps = 1  # CUDA: one unrolled fluid substep per piece (no device loop)
             if rigid is not None and model.body_count:
-                self.fluid_rigid = FluidRigidCoupling(fluid, model)
+                self.fluid_rigid = FluidRigidCoupling(fluid, model, body_force=body_force)
                 fluid.substep_hooks.append(self.fluid_rigid)
         if rigid is not None:
             self._rigid_out = model.state()
@@ -274,6 +277,8 @@ class SceneStepper:
             snap["fluid"] = self.fluid.save_particle_state(s)
         if self.fluid_cloth is not None:
             snap["fluid_cloth"] = self.fluid_cloth.save_state()
+        if self.fluid_rigid is not None:
+            snap["fluid_rigid"] = self.fluid_rigid.save_state()
         return snap
 
     def restore(self, snap: dict) -> None:
@@ -296,6 +301,8 @@ class SceneStepper:
         self._sync_contacts()
         if "fluid_cloth" in snap:
             self.fluid_cloth.restore_state(snap["fluid_cloth"])
+        if "fluid_rigid" in snap:
+            self.fluid_rigid.restore_state(snap["fluid_rigid"])
 
     def reset_worlds(self, mask, emitter_offsets=None) -> None:
         """Start the worlds where ``mask`` (host, one per world) is true over, after the caller has put their
@@ -315,6 +322,8 @@ class SceneStepper:
         if self.fluid is not None:
             world = self.model.particle_world.numpy()
             self.fluid.reset_particles((world >= 0) & mask[np.maximum(world, 0)])
+        if self.fluid_rigid is not None:
+            self.fluid_rigid.reset_worlds(mask_wp)
         self._sync_contacts()
 
     def _sync_contacts(self) -> None:

@@ -17,6 +17,8 @@ import newton
 from newton.solvers import SolverBase
 from newton.solvers.experimental.coupled import CouplingInterface
 
+from ..colliders import gather_colliders
+from .body_surface import BodySurface, build_body_surface, surface_pressure_impulse
 from .boundary import Colliders, body_point_velocity, build_colliders, collider_terms, sample_colliders, \
     wall_layer_weight, wall_viscosity_accel
 from .boundary_models import get_boundary_model
@@ -556,6 +558,7 @@ class SolverSPH(SolverBase, CouplingInterface):
         )
         self.cell_tasks = CellTasks(self.neighbors) if traversal == "tiles" else None
         self._probe_search = None  # a HashGrid for sample(), made on first use
+        self._body_surface: BodySurface | None = None  # surface points on the bodies, made on first use
         # the density pass's neighbour list, neighbour k of particle i at [k * n + i] (coalesced over i)
         self.neighbor_list = NeighborList()
         self.neighbor_list.order = self.neighbors.order
@@ -767,6 +770,31 @@ class SolverSPH(SolverBase, CouplingInterface):
         wp.launch(accumulate_wall_reaction, dim=self.model.particle_count,
                   inputs=[self.params, self.colliders, body_q, view.fluid(), kappa, self.model.gravity,
                           self.status, self.stats, impulse], device=self.model.device)
+
+    def body_surface(self) -> BodySurface:
+        """The quadrature points on the body-attached colliders (:mod:`~sphere_newton.sph.body_surface`, at most half
+        a particle spacing apart), built on the first call (host side: call it before capturing a step)."""
+        if self._body_surface is None:
+            indices = gather_colliders(self.model, user="the SPH boundary").indices
+            self._body_surface = build_body_surface(self.model, indices, 0.5 * self.spacing)
+        return self._body_surface
+
+    def accumulate_surface_pressure(self, view: ParticleView, body_q: wp.array, impulse: wp.array) -> None:
+        """Inside a substep hook's ``before_advance``: add the impulse of the fluid's pressure on each body's surface
+        in this substep (:func:`~sphere_newton.sph.body_surface.surface_pressure_impulse`: the pressure the method
+        applied at the walls, extrapolated to the surface points with the hydrostatic gradient; torque about the
+        COM) to ``impulse``. The fluid keeps its own wall force: this is not its exact reaction. Call
+        :meth:`body_surface` once before (outside a captured step)."""
+        if not self.supports_two_way_rigid:
+            raise ValueError(f"SPHConfig.method {self.config.method!r} with boundary {self.config.boundary!r} "
+                             "gives no wall pressure for two-way rigid coupling")
+        surface = self.body_surface()
+        if surface.count == 0:
+            return
+        kappa = self.method.wall_pressure_factor(view)
+        wp.launch(surface_pressure_impulse, dim=surface.count,
+                  inputs=[self.params, self.neighbors.grid_id, self.colliders, body_q, surface.points, view.fluid(),
+                          kappa, self.model.gravity, self.status, self.stats, impulse], device=self.model.device)
 
     def reset_wall_contact_impulse(self) -> None:
         """Zero :attr:`wall_contact_impulse`: the momentum the last-resort wall contact took out of particles on

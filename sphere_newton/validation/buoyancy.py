@@ -20,6 +20,7 @@ import time
 from collections.abc import Callable, Sequence
 
 import numpy as np
+import warp as wp
 
 import newton
 
@@ -61,10 +62,11 @@ def tank_height(depth: float = DEPTH) -> float:
 
 
 def build_buoyancy(box_density: float, spacing: float = 0.02, device=None, substeps: int = 10,
-                   method: str = "wcsph", tank: float = TANK, depth: float = DEPTH):
+                   method: str = "wcsph", tank: float = TANK, depth: float = DEPTH, body_force: str = "surface"):
     """Tank (``tank`` wide and long), water at rest (``depth`` deep, whole layers), a free box resting on the
     surface; returns (model, fluid, stepper, body). The fluid runs ``method`` (WCSPH or DFSPH: the two the
-    two-way rigid coupling takes)."""
+    two-way rigid coupling takes); the box feels it by ``body_force`` (:class:`~sphere_newton.coupling.
+    FluidRigidCoupling`)."""
     _check(box_density, spacing, tank, depth)
     builder = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, -9.81))
     SolverSPH.register_custom_attributes(builder)
@@ -80,7 +82,7 @@ def build_buoyancy(box_density: float, spacing: float = 0.02, device=None, subst
     model = builder.finalize(device=device)
     fluid = SolverSPH(model, SPHConfig(method=method, viscosity_alpha=0.1))
     stepper = SceneStepper(model, fluid=fluid, rigid=make_rigid_solver(model), frame_dt=1.0 / 60.0,
-                           substeps=substeps)
+                           substeps=substeps, body_force=body_force)
     return model, fluid, stepper, body
 
 
@@ -108,11 +110,11 @@ def tilt_degrees(q: Sequence[float]) -> float:
 
 def run_box(box_density: float, spacing: float = 0.02, duration: float = 3.0, average: float = 0.5, device=None,
             progress: Callable[[int, int], None] | None = None, method: str = "wcsph", tank: float = TANK,
-            depth: float = DEPTH) -> dict:
-    """Put one box on the water, let it settle for ``duration`` seconds and report where it floats (the tank
-    and the water's depth as :func:`build_buoyancy`'s)."""
+            depth: float = DEPTH, body_force: str = "surface") -> dict:
+    """Put one box on the water, let it settle for ``duration`` seconds and report where it floats (the tank,
+    the water's depth and the body force as :func:`build_buoyancy`'s)."""
     model, fluid, stepper, body = build_buoyancy(box_density, spacing, device, method=method, tank=tank,
-                                                 depth=depth)
+                                                 depth=depth, body_force=body_force)
     frames = int(round(duration / stepper.frame_dt))
     keep = max(1, int(round(average / stepper.frame_dt)))
     volume = fluid_volume(fluid, spacing)
@@ -140,6 +142,7 @@ def run_box(box_density: float, spacing: float = 0.02, duration: float = 3.0, av
     draft = level - bottom
     return {
         "box_density": float(box_density),
+        "body_force": body_force,
         "spacing": float(spacing),
         "tank": float(tank),
         "depth": float(depth),
@@ -165,7 +168,7 @@ def run_box(box_density: float, spacing: float = 0.02, duration: float = 3.0, av
 
 
 def validate_buoyancy(device=None, spacing: float = 0.02, duration: float = 3.0, density: float | None = None,
-                      progress=None) -> dict:
+                      progress=None, body_force: str = "surface") -> dict:
     """Floating box (``density`` < 1000; default 500 kg/m^3): draft within 3% of Archimedes', upright;
     sinking box (``density`` > 1000; by default also a 2000 kg/m^3 box): at rest on the floor."""
     if density is not None and not (isinstance(density, (int, float)) and density > 0.0
@@ -175,10 +178,13 @@ def validate_buoyancy(device=None, spacing: float = 0.02, duration: float = 3.0,
     start = time.perf_counter()
     light = heavy = None
     if density is None or density < RHO_WATER:
-        light = run_box(500.0 if density is None else density, spacing, duration, device=device, progress=progress)
+        light = run_box(500.0 if density is None else density, spacing, duration, device=device, progress=progress,
+                        body_force=body_force)
     if density is None or density > RHO_WATER:
-        heavy = run_box(2000.0 if density is None else density, spacing, duration, device=device, progress=progress)
-    result = {"case": "buoyancy", "method": "wcsph", "spacing": spacing, "box_height": BOX_HEIGHT}
+        heavy = run_box(2000.0 if density is None else density, spacing, duration, device=device, progress=progress,
+                        body_force=body_force)
+    result = {"case": "buoyancy", "method": "wcsph", "body_force": body_force, "spacing": spacing,
+              "box_height": BOX_HEIGHT}
     passed = True
     if light is not None:
         result.update({k: light[k] for k in ("box_density", "particles", "draft_exact", "draft", "draft_error_rel",
@@ -196,5 +202,83 @@ def validate_buoyancy(device=None, spacing: float = 0.02, duration: float = 3.0,
     return result
 
 
-__all__ = ["DENSITIES", "SPACINGS", "build_buoyancy", "fluid_volume", "probes", "run_box", "tank_height",
-           "tilt_degrees", "validate_buoyancy"]
+HELD_SHAPES = ("box", "sphere", "capsule")
+"""The shapes :func:`held_body_force` submerges (each about 0.1 m across)."""
+
+
+def held_body_force(shape: str = "box", spacing: float = 0.02, body_force: str = "surface", method: str = "wcsph",
+                    settle: float = 1.5, average: float = 0.5, device=None) -> dict:
+    """A body held still under water (its centre 0.09 m up in 0.2 m of water in a 0.2 m tank; the fluid stepped
+    alone, the body never moves): the vertical force the fluid gives it (``FluidRigidCoupling`` with
+    ``body_force``), averaged over the last ``average`` of ``settle`` seconds, against Archimedes' ``rho g V``,
+    which no water-level ruler enters. ``shape``: a 0.12 x 0.08 x 0.06 m box, a sphere of radius 0.05 m or a
+    capsule of radius 0.03 m and half height 0.04 m (along z). The water is a lattice without the particles
+    closer than 0.4 spacings to the body."""
+    from ..coupling.fluid_rigid import FluidRigidCoupling
+    from ..scene.fluid import add_fluid_particles
+
+    if shape not in HELD_SHAPES:
+        raise ValueError(f"shape must be one of {HELD_SHAPES}; got {shape!r}")
+    if body_force not in FluidRigidCoupling.BODY_FORCES:
+        raise ValueError(f"body_force must be one of {FluidRigidCoupling.BODY_FORCES}; got {body_force!r}")
+    if not (isinstance(spacing, (int, float)) and 0.0 < spacing <= 0.02):
+        raise ValueError(f"spacing must be in (0, 0.02] m; got {spacing!r}")
+    if not 0.0 < average <= settle:
+        raise ValueError(f"average must be in (0, settle]; got average={average!r}, settle={settle!r}")
+    tank, depth, centre = 0.2, 0.2, np.array([0.0, 0.0, 0.09])
+    builder = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, -9.81))
+    SolverSPH.register_custom_attributes(builder)
+    builder.begin_world()
+    add_box_container(builder, (0.0, 0.0, TANK_HEIGHT / 2), (tank / 2, tank / 2, TANK_HEIGHT / 2))
+    n, nz = int(round(tank / spacing)), int(round(depth / spacing))
+    xy = (np.arange(n) + 0.5) * tank / n - tank / 2
+    z = (np.arange(nz) + 0.5) * depth / nz
+    grid = np.stack(np.meshgrid(xy, xy, z, indexing="ij"), axis=-1).reshape(-1, 3) - centre
+    body = builder.add_body(xform=wp.transform(wp.vec3(*centre), wp.quat_identity()), mass=1.0,
+                            inertia=wp.mat33(np.eye(3) * 1.0e-3), label="held")
+    cfg = newton.ModelBuilder.ShapeConfig(density=0.0)
+    if shape == "box":
+        half = np.array([0.06, 0.04, 0.03])
+        builder.add_shape_box(body, hx=half[0], hy=half[1], hz=half[2], cfg=cfg)
+        volume = float(np.prod(2.0 * half))
+        q = np.abs(grid) - half
+        sdf = np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+    elif shape == "sphere":
+        r = 0.05
+        builder.add_shape_sphere(body, radius=r, cfg=cfg)
+        volume = 4.0 / 3.0 * math.pi * r**3
+        sdf = np.linalg.norm(grid, axis=1) - r
+    else:
+        r, hh = 0.03, 0.04
+        builder.add_shape_capsule(body, radius=r, half_height=hh, cfg=cfg)
+        volume = 4.0 / 3.0 * math.pi * r**3 + math.pi * r * r * 2.0 * hh
+        zc = np.clip(grid[:, 2], -hh, hh)
+        sdf = np.linalg.norm(grid - np.stack([0.0 * zc, 0.0 * zc, zc], axis=1), axis=1) - r
+    add_fluid_particles(builder, grid[sdf >= 0.4 * spacing] + centre, spacing)
+    builder.end_world()
+    model = builder.finalize(device=device)
+    fluid = SolverSPH(model, SPHConfig(method=method, viscosity_alpha=0.1))
+    stepper = SceneStepper(model, fluid=fluid, frame_dt=1.0 / 60.0, substeps=10, energy_bound=None)
+    coupling = FluidRigidCoupling(fluid, model, body_force=body_force)
+    fluid.substep_hooks.append(coupling)
+    frames = int(round(settle / stepper.frame_dt))
+    keep = max(1, int(round(average / stepper.frame_dt)))
+    start = time.perf_counter()
+    forces = []
+    for frame in range(frames):
+        coupling.begin()
+        stepper.step()
+        coupling.apply(stepper.state, stepper.frame_dt)  # the body at rest: the surface correction in full
+        if frame >= frames - keep:
+            forces.append(coupling.applied.numpy()[body][:3] / stepper.frame_dt)
+    force = np.mean(forces, axis=0)
+    archimedes = RHO_WATER * 9.81 * volume
+    return {"shape": shape, "spacing": float(spacing), "body_force": body_force, "method": method,
+            "particles": fluid.fluid_count, "archimedes_N": archimedes, "force_z_N": float(force[2]),
+            "error": float(force[2] / archimedes - 1.0), "force_side_N": float(np.hypot(force[0], force[1])),
+            "force_z_spread_N": float(np.ptp(np.asarray(forces)[:, 2])), "particles_lost": fluid.particles_lost,
+            "wall_seconds": time.perf_counter() - start}
+
+
+__all__ = ["DENSITIES", "HELD_SHAPES", "SPACINGS", "build_buoyancy", "fluid_volume", "held_body_force", "probes",
+           "run_box", "tank_height", "tilt_degrees", "validate_buoyancy"]
