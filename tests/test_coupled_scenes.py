@@ -104,9 +104,9 @@ def test_buoyancy_short_light_box_floats_upright(method):
     r = run_box(500.0, spacing=0.02, duration=1.5, average=0.3, device=DEVICE, method=method)
     exact = BOX_HEIGHT * 0.5
     assert r["particles_lost"] == 0
-    # floats, neither on the floor nor on top of the water; issue 17's 3% is not met yet (from the surface the box
-    # rides 2-35% too deep at 4-6 particles tall, docs/validation.md, Buoyancy): this bounds what it gives now
-    assert 0.5 * exact < r["draft"] < 1.5 * exact, (r["draft"], exact)
+    # with the surface body force the box is within 1.6-3.3% after 1.5 s (WCSPH, DFSPH; the reaction alone: 15.8%
+    # too deep after 3 s); the sweep's boxes are 1-17% off (docs/validation.md, Buoyancy): 6% bounds this one
+    assert abs(r["draft"] / exact - 1.0) < 0.06, (r["draft"], exact)
     assert r["bottom"] > 0.02
     assert r["tilt_deg_max"] < 10.0
 
@@ -127,6 +127,8 @@ def test_cli_coupled_case_rejects_fluid_options(capsys):
     assert "spacing" in capsys.readouterr().err
     assert main(["validate", "hydrostatic", "--density", "500"]) == 2
     assert "buoyancy's" in capsys.readouterr().err
+    assert main(["validate", "cloth_barrier", "--body-force", "reaction"]) == 2
+    assert "--body-force are buoyancy's" in capsys.readouterr().err
     assert main(["scenes"]) == 0
     out = capsys.readouterr().out
     for name in ("waterfall", "bunny", "float"):

@@ -18,13 +18,13 @@ support radius (each particle's pressure carried to the face by the hydrostatic 
 suction), weights it by how full the point's fluid side is (a dry face, or one facing a gap, carries nothing) and
 adds ``-p n A dt`` (force, and torque about the COM) to the body's impulse.
 
-The fluid keeps its own wall force, so the body's force is not its exact reaction: the two differ by the wall
-force's discretisation error (the momentum the fluid and a body exchange then differs by a few percent of it;
-energy is not gained beyond the scenes' 1% bound; both measured in docs/coupling.md). Two ways of handing the
-difference back to the fluid were tried and left out: spread over the particles near the body by their kernel
-share (the fluid beside a box pushed down: the box oscillated), and the fluid's wall force scaled per body to
-match (momentum matched along the reaction, but energy rose 1.1%, above the bound, when a box was dropped on
-water).
+The fluid keeps its own wall force, so the surface force is not its exact reaction: ``FluidRigidCoupling``
+gives the body the reaction ``R`` plus the correction ``S - R`` only as far as an energy tank allows (the
+correction never adds energy; in full at rest; coupling/fluid_rigid.py), and the momentum the fluid and a body
+exchange differs by the correction applied (measured in docs/coupling.md). Handing the difference back to the
+fluid was tried and left out: spread over the particles near the body by their kernel share (the fluid beside a
+box pushed down: the box oscillated), or as the fluid's wall force scaled per body (momentum matched along the
+reaction, but energy rose 1.1%, above the scenes' bound, when a box was dropped on water).
 """
 
 from __future__ import annotations

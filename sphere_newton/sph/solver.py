@@ -422,8 +422,9 @@ class SolverSPH(SolverBase, CouplingInterface):
       substep, ``view`` a :class:`~sphere_newton.sph.particles.ParticleView` of the particles being stepped;
     - :attr:`substep_dt` (the substep's dt, one float on the device) and :attr:`status` (divergence flags:
       ``diverged(status)`` in a kernel) for the hooks' kernels;
-    - :meth:`accumulate_wall_reaction` (inside ``before_advance``: the fluid's wall force on bodies) and
-      :attr:`wall_contact_impulse` / :meth:`reset_wall_contact_impulse` (the wall contact's share);
+    - :meth:`accumulate_wall_reaction` (inside ``before_advance``: the fluid's wall force on bodies),
+      :meth:`body_surface` / :meth:`accumulate_surface_pressure` (its pressure integrated over the bodies'
+      surfaces) and :attr:`wall_contact_impulse` / :meth:`reset_wall_contact_impulse` (the wall contact's share);
     - :meth:`cfl_dt` (the last substep's CFL bound, host side) and :attr:`supports_two_way_rigid`.
 
     Args:
