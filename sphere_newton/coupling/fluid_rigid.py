@@ -74,9 +74,7 @@ def passive_surface_wrench(
     work = wp.dot(wp.spatial_top(correction), wp.spatial_top(qd)) + wp.dot(wp.spatial_bottom(correction),
                                                                           wp.spatial_bottom(qd))
     s = float(1.0)
-    if work <= 0.0:
-        tank[b] = tank[b] - work
-    elif tank[b] >= work:
+    if work <= tank[b]:  # taking energy out (work <= 0) always qualifies: the tank is never negative
         tank[b] = tank[b] - work
     else:
         s = tank[b] / work
@@ -135,9 +133,8 @@ class FluidRigidCoupling:
             fluid.body_surface()  # host side, before any capture
 
     def before_advance(self, solver, view, body_q: wp.array) -> None:
-        solver.accumulate_wall_reaction(view, body_q, self.impulse)
-        if self.body_force == "surface":
-            solver.accumulate_surface_pressure(view, body_q, self.surface_impulse)
+        solver.accumulate_wall_reaction(view, body_q, self.impulse,
+                                        self.surface_impulse if self.body_force == "surface" else None)
 
     def after_advance(self, solver, view, body_q: wp.array) -> None:
         pass

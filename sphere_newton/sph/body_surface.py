@@ -37,6 +37,7 @@ import warp as wp
 
 import newton
 
+from ..colliders import local_sdf
 from .boundary import Colliders, collider_terms, shape_world_transform
 from .diagnostics import F_DT, diverged
 from .neighbors import grid_point
@@ -54,6 +55,7 @@ class SurfacePoints:
     point: wp.array[wp.vec3]
     normal: wp.array[wp.vec3]  # pointing into the fluid
     area: wp.array[float]
+    room: wp.array[float]  # the fluid side's share of the kernel there, 1 - gamma of its own shape (pose-free)
 
 
 @wp.kernel
@@ -100,15 +102,65 @@ def surface_pressure_impulse(
         den += vw
     if den <= 0.0:
         return
-    # the fluid side's share of the kernel at the point, (1 - gamma); filled when den reaches half of it
-    gs, gv, d, nn, sup, tan = collider_terms(colliders, k, body_q, x, h, g)
-    room = wp.max(1.0 - gs, 1.0e-3)
-    wet = wp.min(2.0 * den / room, 1.0)
+    wet = wp.min(2.0 * den / surface.room[s], 1.0)  # the fluid side is filled when den reaches half its share
     p = wp.max(num / den, 0.0) * wet
     f = -p * surface.area[s] * n
     dt = stats[F_DT]
     com = wp.transform_point(body_q[b], colliders.body_com[b])
     wp.atomic_add(impulse, b, wp.spatial_vector(f * dt, wp.cross(x - com, f) * dt))
+
+
+@wp.kernel
+def surface_room(params: FluidParams, colliders: Colliders, body_q: wp.array[wp.transform], surface: SurfacePoints,
+                 room: wp.array[float]):
+    """``1 - gamma`` of each point's own shape at the point (a shape's kernel share at a point of its surface does
+    not change as the body moves: computed once)."""
+    s = wp.tid()
+    k = surface.collider[s]
+    x = wp.transform_point(shape_world_transform(colliders, k, body_q), surface.point[s])
+    gs, gv, d, n, sup, tan = collider_terms(colliders, k, body_q, x, params.h, wp.vec3(0.0))
+    room[s] = wp.max(1.0 - gs, 1.0e-3)
+
+
+@wp.kernel
+def distance_to_shape(
+    points: wp.array[wp.vec3],
+    normals: wp.array[wp.vec3],
+    offset: float,
+    point_frame: wp.transform,
+    shape_frame: wp.transform,
+    geo_type: int,
+    scale: wp.vec3,
+    source: wp.uint64,
+    out: wp.array[wp.vec2],
+):
+    """Signed distance to a shape (``shape_frame`` in the frame ``point_frame`` maps the points to) of each point
+    and of the point moved ``offset`` along its normal."""
+    i = wp.tid()
+    inv = wp.transform_inverse(shape_frame)
+    x = wp.transform_point(point_frame, points[i])
+    o = x + offset * wp.transform_vector(point_frame, normals[i])
+    out[i] = wp.vec2(local_sdf(geo_type, scale, source, wp.transform_point(inv, x)),
+                     local_sdf(geo_type, scale, source, wp.transform_point(inv, o)))
+
+
+def shape_distance(points: np.ndarray, geo_type: int, scale, shape_frame=None, source: int = 0,
+                   point_frame=None, normals: np.ndarray | None = None, offset: float = 0.0,
+                   device=None) -> np.ndarray:
+    """Host helper: :func:`~sphere_newton.colliders.local_sdf` of a shape (``geo_type``, ``scale``, mesh
+    ``source``, placed by ``shape_frame``) at ``points`` (N x 3, placed by ``point_frame``; identity when None),
+    and at the points moved ``offset`` along ``normals``: an N x 2 array."""
+    identity = wp.transform_identity()
+    pts = wp.array(np.asarray(points, dtype=np.float32).reshape(-1, 3), dtype=wp.vec3, device=device)
+    nrm = wp.array(np.zeros((len(pts), 3), np.float32) if normals is None else
+                   np.asarray(normals, dtype=np.float32).reshape(-1, 3), dtype=wp.vec3, device=device)
+    out = wp.zeros(len(pts), dtype=wp.vec2, device=device)
+    if len(pts):
+        wp.launch(distance_to_shape, dim=len(pts),
+                  inputs=[pts, nrm, float(offset), identity if point_frame is None else point_frame,
+                          identity if shape_frame is None else shape_frame, int(geo_type),
+                          wp.vec3(*[float(v) for v in scale]), wp.uint64(source), out], device=device)
+    return out.numpy()
 
 
 # ---------------------------------------------------------------------------------------------- host: sampling
@@ -193,26 +245,9 @@ def mesh_points(vertices: np.ndarray, triangles: np.ndarray, step: float) -> tup
     return np.concatenate(pts), np.concatenate(nrm), np.concatenate(area)
 
 
-def _local_sdf(geo: int, scale: np.ndarray, p: np.ndarray) -> np.ndarray | None:
-    """Signed distance of a box, sphere or capsule in its frame (None: another type, not tested)."""
-    if geo == int(newton.GeoType.BOX):
-        q = np.abs(p) - scale
-        return np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
-    if geo == int(newton.GeoType.SPHERE):
-        return np.linalg.norm(p, axis=1) - scale[0]
-    if geo == int(newton.GeoType.CAPSULE):
-        z = np.clip(p[:, 2], -scale[1], scale[1])
-        return np.linalg.norm(p - np.stack([0 * z, 0 * z, z], axis=1), axis=1) - scale[0]
-    return None
-
-
-def _transform(xf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rotation matrix and translation of a Warp transform row (px, py, pz, qx, qy, qz, qw)."""
-    x, y, z, w = xf[3:7]
-    rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                    [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                    [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-    return rot, np.asarray(xf[:3], dtype=float)
+def _frame(row: np.ndarray) -> wp.transform:
+    """A ``model.shape_transform`` row (px, py, pz, qx, qy, qz, qw) as a Warp transform."""
+    return wp.transform(wp.vec3(*[float(v) for v in row[:3]]), wp.quat(*[float(v) for v in row[3:7]]))
 
 
 @dataclass
@@ -221,8 +256,6 @@ class BodySurface:
 
     points: SurfacePoints
     count: int
-    per_collider: np.ndarray
-    """[colliders] number of points on each collider row (0 for static ones)."""
 
 
 def build_body_surface(model: newton.Model, indices: np.ndarray, step: float) -> BodySurface:
@@ -236,8 +269,8 @@ def build_body_surface(model: newton.Model, indices: np.ndarray, step: float) ->
     xforms = model.shape_transform.numpy()
     container_attr = getattr(getattr(model, "sph", None), "container", None)
     container = container_attr.numpy() if container_attr is not None else np.zeros(model.shape_count, np.int32)
+    sources = model.shape_source_ptr.numpy()
     rows, pts, nrm, area = [], [], [], []
-    per = np.zeros(len(indices), dtype=np.int64)
     for row, s in enumerate(indices):
         b = int(bodies[s])
         if b < 0:
@@ -259,37 +292,31 @@ def build_body_surface(model: newton.Model, indices: np.ndarray, step: float) ->
             n = -n
         # a compound body: leave out points inside another of its shapes, or whose outside is (shared faces); of
         # two coplanar faces facing the same way the first shape keeps the points
-        rot, pos = _transform(xforms[s])
-        world = p @ rot.T + pos
-        outside = world + 1.0e-3 * step * (n @ rot.T)
         keep = np.ones(len(p), dtype=bool)
         for other in indices:
             if other == s or int(bodies[other]) != b or container[other]:
                 continue
-            orot, opos = _transform(xforms[other])
-            geo_o, scale_o = int(types[other]), scales[other].astype(float)
-            dist = _local_sdf(geo_o, scale_o, (world - opos) @ orot)
-            if dist is None:
-                continue
-            dist_out = _local_sdf(geo_o, scale_o, (outside - opos) @ orot)
-            on = np.abs(dist) <= 1.0e-6 * step
-            keep &= (dist > 1.0e-6 * step) | (on & (dist_out > 0.0) & (other > s))
+            dist = shape_distance(p, int(types[other]), scales[other], _frame(xforms[other]), int(sources[other]),
+                                  _frame(xforms[s]), n, 1.0e-3 * step, device)
+            on = np.abs(dist[:, 0]) <= 1.0e-4 * step  # float32 transforms
+            keep &= (dist[:, 0] > 1.0e-4 * step) | (on & (dist[:, 1] > 0.0) & (other > s))
         rows.append(np.full(int(keep.sum()), row, dtype=np.int32))
         pts.append(p[keep])
         nrm.append(n[keep])
         area.append(a[keep])
-        per[row] = int(keep.sum())
     sp = SurfacePoints()
-    count = int(per.sum())
+    count = int(sum(len(r) for r in rows))
     sp.count = count
     if count == 0:
         sp.collider = wp.zeros(1, dtype=wp.int32, device=device)
         sp.point = wp.zeros(1, dtype=wp.vec3, device=device)
         sp.normal = wp.zeros(1, dtype=wp.vec3, device=device)
         sp.area = wp.zeros(1, dtype=float, device=device)
+        sp.room = wp.ones(1, dtype=float, device=device)
     else:
         sp.collider = wp.array(np.concatenate(rows), dtype=wp.int32, device=device)
         sp.point = wp.array(np.concatenate(pts).astype(np.float32), dtype=wp.vec3, device=device)
         sp.normal = wp.array(np.concatenate(nrm).astype(np.float32), dtype=wp.vec3, device=device)
         sp.area = wp.array(np.concatenate(area).astype(np.float32), dtype=float, device=device)
-    return BodySurface(points=sp, count=count, per_collider=per)
+        sp.room = wp.ones(count, dtype=float, device=device)  # set by the solver (surface_room)
+    return BodySurface(points=sp, count=count)

@@ -32,7 +32,7 @@ import warp as wp
 
 import newton
 
-from ..colliders import FAR, GEO_BOX, GEO_PLANE, GEO_SPHERE, gather_colliders, local_sdf
+from ..colliders import FAR, GEO_BOX, GEO_PLANE, GEO_SPHERE, ColliderShapes, gather_colliders, local_sdf
 from .viscosity import artificial_viscosity
 from .smoothing import WALL_TABLE_NODES, wall_fraction_table, wall_moment_table, wall_offset, wall_stretch
 
@@ -361,14 +361,16 @@ def wall_viscosity_accel(
     return a
 
 
-def build_colliders(model: newton.Model, kernel: str, support_ratio: float = 2.0) -> Colliders:
-    """Collect the model's particle-colliding shapes into a :class:`Colliders` struct (the wall calibration
-    for a fluid of support radius ``support_ratio`` x spacing).
+def build_colliders(model: newton.Model, kernel: str, support_ratio: float = 2.0,
+                    gathered: ColliderShapes | None = None) -> Colliders:
+    """Collect the model's particle-colliding shapes (``gathered``, or :func:`~sphere_newton.colliders.
+    gather_colliders` of the model) into a :class:`Colliders` struct (the wall calibration for a fluid of
+    support radius ``support_ratio`` x spacing).
 
     Raises ``ValueError`` naming the shape for shape types the fluid cannot use as a boundary.
     """
     device = model.device
-    g = gather_colliders(model, user="the SPH boundary")
+    g = gathered if gathered is not None else gather_colliders(model, user="the SPH boundary")
     idx = g.indices
     types = model.shape_type.numpy() if model.shape_count else np.zeros(0, np.int32)
     sph = getattr(model, "sph", None)

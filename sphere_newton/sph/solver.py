@@ -18,7 +18,7 @@ from newton.solvers import SolverBase
 from newton.solvers.experimental.coupled import CouplingInterface
 
 from ..colliders import gather_colliders
-from .body_surface import BodySurface, build_body_surface, surface_pressure_impulse
+from .body_surface import BodySurface, build_body_surface, surface_pressure_impulse, surface_room
 from .boundary import Colliders, body_point_velocity, build_colliders, collider_terms, sample_colliders, \
     wall_layer_weight, wall_viscosity_accel
 from .boundary_models import get_boundary_model
@@ -422,9 +422,9 @@ class SolverSPH(SolverBase, CouplingInterface):
       substep, ``view`` a :class:`~sphere_newton.sph.particles.ParticleView` of the particles being stepped;
     - :attr:`substep_dt` (the substep's dt, one float on the device) and :attr:`status` (divergence flags:
       ``diverged(status)`` in a kernel) for the hooks' kernels;
-    - :meth:`accumulate_wall_reaction` (inside ``before_advance``: the fluid's wall force on bodies),
-      :meth:`body_surface` / :meth:`accumulate_surface_pressure` (its pressure integrated over the bodies'
-      surfaces) and :attr:`wall_contact_impulse` / :meth:`reset_wall_contact_impulse` (the wall contact's share);
+    - :meth:`accumulate_wall_reaction` (inside ``before_advance``: the fluid's wall force on bodies and, with
+      :meth:`body_surface`, its pressure integrated over their surfaces) and :attr:`wall_contact_impulse` /
+      :meth:`reset_wall_contact_impulse` (the wall contact's share);
     - :meth:`cfl_dt` (the last substep's CFL bound, host side) and :attr:`supports_two_way_rigid`.
 
     Args:
@@ -484,7 +484,9 @@ class SolverSPH(SolverBase, CouplingInterface):
         gmag = float(np.linalg.norm(gravity))
         self.gravity_magnitude = gmag
         x = model.particle_q.numpy()[fluid]
-        self.colliders: Colliders = build_colliders(model, config.kernel, self.support_ratio)
+        gathered = gather_colliders(model, user="the SPH boundary")
+        self.colliders: Colliders = build_colliders(model, config.kernel, self.support_ratio, gathered)
+        self._collider_indices = gathered.indices  # the model's shape index of each collider row
         if not self.boundary_model.wall_viscosity:
             self.colliders.viscous = 0  # sph:wall_viscosity belongs to the pressure model
         lower, upper = config.domain_lower, config.domain_upper
@@ -760,42 +762,43 @@ class SolverSPH(SolverBase, CouplingInterface):
         """The method and the boundary model give the wall reaction two-way rigid coupling needs."""
         return bool(self.method.two_way_rigid and self.boundary_model.two_way)
 
-    def accumulate_wall_reaction(self, view: ParticleView, body_q: wp.array, impulse: wp.array) -> None:
+    def accumulate_wall_reaction(self, view: ParticleView, body_q: wp.array, impulse: wp.array,
+                                 surface_impulse: wp.array | None = None) -> None:
         """Inside a substep hook's ``before_advance``: add the impulse the fluid's wall force gives each body in
         this substep (``-m_i a_ik dt`` of every body shape ``k`` near particle ``i``; force at the wall point,
-        torque about the body's COM) to ``impulse`` (one spatial vector per body)."""
+        torque about the body's COM) to ``impulse`` (one spatial vector per body), and, given
+        ``surface_impulse``, the impulse of the fluid's pressure on each body's surface
+        (:func:`~sphere_newton.sph.body_surface.surface_pressure_impulse`: the pressure the method applied at the
+        walls, extrapolated to the surface points with the hydrostatic gradient; call :meth:`body_surface` once
+        before, outside a captured step)."""
         if not self.supports_two_way_rigid:
             raise ValueError(f"SPHConfig.method {self.config.method!r} with boundary {self.config.boundary!r} "
                              "gives no wall reaction for two-way rigid coupling")
         kappa = self.method.wall_pressure_factor(view)
-        wp.launch(accumulate_wall_reaction, dim=self.model.particle_count,
-                  inputs=[self.params, self.colliders, body_q, view.fluid(), kappa, self.model.gravity,
-                          self.status, self.stats, impulse], device=self.model.device)
+        fp = view.fluid()
+        model = self.model
+        wp.launch(accumulate_wall_reaction, dim=model.particle_count,
+                  inputs=[self.params, self.colliders, body_q, fp, kappa, model.gravity,
+                          self.status, self.stats, impulse], device=model.device)
+        if surface_impulse is None:
+            return
+        surface = self.body_surface()
+        if surface.count:
+            wp.launch(surface_pressure_impulse, dim=surface.count,
+                      inputs=[self.params, self.neighbors.grid_id, self.colliders, body_q, surface.points, fp,
+                              kappa, model.gravity, self.status, self.stats, surface_impulse], device=model.device)
 
     def body_surface(self) -> BodySurface:
         """The quadrature points on the body-attached colliders (:mod:`~sphere_newton.sph.body_surface`, at most half
         a particle spacing apart), built on the first call (host side: call it before capturing a step)."""
         if self._body_surface is None:
-            indices = gather_colliders(self.model, user="the SPH boundary").indices
-            self._body_surface = build_body_surface(self.model, indices, 0.5 * self.spacing)
+            surface = build_body_surface(self.model, self._collider_indices, 0.5 * self.spacing)
+            if surface.count:
+                wp.launch(surface_room, dim=surface.count,
+                          inputs=[self.params, self.colliders, self.model.body_q, surface.points,
+                                  surface.points.room], device=self.model.device)
+            self._body_surface = surface
         return self._body_surface
-
-    def accumulate_surface_pressure(self, view: ParticleView, body_q: wp.array, impulse: wp.array) -> None:
-        """Inside a substep hook's ``before_advance``: add the impulse of the fluid's pressure on each body's surface
-        in this substep (:func:`~sphere_newton.sph.body_surface.surface_pressure_impulse`: the pressure the method
-        applied at the walls, extrapolated to the surface points with the hydrostatic gradient; torque about the
-        COM) to ``impulse``. The fluid keeps its own wall force: this is not its exact reaction. Call
-        :meth:`body_surface` once before (outside a captured step)."""
-        if not self.supports_two_way_rigid:
-            raise ValueError(f"SPHConfig.method {self.config.method!r} with boundary {self.config.boundary!r} "
-                             "gives no wall pressure for two-way rigid coupling")
-        surface = self.body_surface()
-        if surface.count == 0:
-            return
-        kappa = self.method.wall_pressure_factor(view)
-        wp.launch(surface_pressure_impulse, dim=surface.count,
-                  inputs=[self.params, self.neighbors.grid_id, self.colliders, body_q, surface.points, view.fluid(),
-                          kappa, self.model.gravity, self.status, self.stats, impulse], device=self.model.device)
 
     def reset_wall_contact_impulse(self) -> None:
         """Zero :attr:`wall_contact_impulse`: the momentum the last-resort wall contact took out of particles on

@@ -216,6 +216,7 @@ def held_body_force(shape: str = "box", spacing: float = 0.02, body_force: str =
     closer than 0.4 spacings to the body."""
     from ..coupling.fluid_rigid import FluidRigidCoupling
     from ..scene.fluid import add_fluid_particles
+    from ..sph.body_surface import shape_distance
 
     if shape not in HELD_SHAPES:
         raise ValueError(f"shape must be one of {HELD_SHAPES}; got {shape!r}")
@@ -238,22 +239,19 @@ def held_body_force(shape: str = "box", spacing: float = 0.02, body_force: str =
                             inertia=wp.mat33(np.eye(3) * 1.0e-3), label="held")
     cfg = newton.ModelBuilder.ShapeConfig(density=0.0)
     if shape == "box":
-        half = np.array([0.06, 0.04, 0.03])
-        builder.add_shape_box(body, hx=half[0], hy=half[1], hz=half[2], cfg=cfg)
-        volume = float(np.prod(2.0 * half))
-        q = np.abs(grid) - half
-        sdf = np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+        scale = (0.06, 0.04, 0.03)
+        builder.add_shape_box(body, hx=scale[0], hy=scale[1], hz=scale[2], cfg=cfg)
+        geo, volume = newton.GeoType.BOX, 8.0 * math.prod(scale)
     elif shape == "sphere":
-        r = 0.05
-        builder.add_shape_sphere(body, radius=r, cfg=cfg)
-        volume = 4.0 / 3.0 * math.pi * r**3
-        sdf = np.linalg.norm(grid, axis=1) - r
+        scale = (0.05, 0.0, 0.0)
+        builder.add_shape_sphere(body, radius=scale[0], cfg=cfg)
+        geo, volume = newton.GeoType.SPHERE, 4.0 / 3.0 * math.pi * scale[0] ** 3
     else:
-        r, hh = 0.03, 0.04
-        builder.add_shape_capsule(body, radius=r, half_height=hh, cfg=cfg)
-        volume = 4.0 / 3.0 * math.pi * r**3 + math.pi * r * r * 2.0 * hh
-        zc = np.clip(grid[:, 2], -hh, hh)
-        sdf = np.linalg.norm(grid - np.stack([0.0 * zc, 0.0 * zc, zc], axis=1), axis=1) - r
+        scale = (0.03, 0.04, 0.0)  # radius, half height (along z)
+        builder.add_shape_capsule(body, radius=scale[0], half_height=scale[1], cfg=cfg)
+        geo = newton.GeoType.CAPSULE
+        volume = 4.0 / 3.0 * math.pi * scale[0] ** 3 + math.pi * scale[0] ** 2 * 2.0 * scale[1]
+    sdf = shape_distance(grid, int(geo), scale, device=device)[:, 0]
     add_fluid_particles(builder, grid[sdf >= 0.4 * spacing] + centre, spacing)
     builder.end_world()
     model = builder.finalize(device=device)
