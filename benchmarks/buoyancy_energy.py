@@ -17,6 +17,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from sphere_newton.sph.methods import all_methods  # noqa: E402
 from sphere_newton.validation.buoyancy import build_buoyancy  # noqa: E402
 
 
@@ -24,7 +25,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--density", type=float, default=630.0)
     p.add_argument("--spacing", type=float, default=0.02)
-    p.add_argument("--method", default="wcsph", choices=("wcsph", "dfsph"))
+    p.add_argument("--method", default="wcsph", choices=[m.name for m in all_methods() if m.two_way_rigid])
     p.add_argument("--frames", type=int, default=120)
     p.add_argument("--device", default="cpu")
     p.add_argument("--body-forces", nargs="+", default=["reaction", "surface"], choices=("reaction", "surface"))

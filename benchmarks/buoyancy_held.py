@@ -21,6 +21,7 @@ import warp as wp
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from sphere_newton.sph.methods import all_methods  # noqa: E402
 from sphere_newton.validation.buoyancy import HELD_SHAPES, held_body_force  # noqa: E402
 
 FIELDS = ["shape", "spacing", "body_force", "method", "particles", "archimedes_N", "force_z_N", "error",
@@ -33,7 +34,7 @@ def main(argv=None) -> int:
     p.add_argument("--shapes", nargs="+", choices=HELD_SHAPES, default=list(HELD_SHAPES))
     p.add_argument("--spacings", type=float, nargs="+", default=[0.02, 0.016, 0.0125])
     p.add_argument("--body-forces", nargs="+", choices=("surface", "reaction"), default=["surface", "reaction"])
-    p.add_argument("--method", default="wcsph", choices=("wcsph", "dfsph", "iisph"))
+    p.add_argument("--method", default="wcsph", choices=[m.name for m in all_methods() if m.two_way_rigid])
     p.add_argument("--settle", type=float, default=1.5)
     p.add_argument("--average", type=float, default=0.5)
     p.add_argument("--out", default="docs/buoyancy_held.csv")

@@ -20,6 +20,7 @@ import warp as wp
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from sphere_newton.sph.methods import all_methods  # noqa: E402
 from sphere_newton.validation.buoyancy import DEPTH, DENSITIES, SPACINGS, TANK, run_box  # noqa: E402
 from sphere_newton.validation.water_level import check_rulers  # noqa: E402
 
@@ -50,7 +51,8 @@ def main(argv=None) -> int:
     p.add_argument("--densities", type=float, nargs="+", default=list(DENSITIES))
     p.add_argument("--spacings", type=float, nargs="+", default=list(SPACINGS))
     p.add_argument("--duration", type=float, default=2.0, help="simulated seconds per box (default: 2)")
-    p.add_argument("--method", default="wcsph", choices=("wcsph", "dfsph"), help="the fluid's pressure method")
+    p.add_argument("--method", default="wcsph", choices=[m.name for m in all_methods() if m.two_way_rigid],
+                   help="the fluid's pressure method")
     p.add_argument("--ruler-particles", type=int, nargs="+", default=[250, 1024],
                    help="hydrostatic columns for the ruler check (default: 250 and 1024 particles)")
     p.add_argument("--tank", type=float, default=TANK, help=f"tank width and length [m] (default: {TANK:g})")

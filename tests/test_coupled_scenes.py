@@ -11,6 +11,7 @@ import warp as wp
 
 import newton
 from sphere_newton.scene import SCENES, make_scene
+from sphere_newton.sph.methods import all_methods
 from sphere_newton.colliders import GEO_MESH, local_sdf
 from sphere_newton.validation.buoyancy import BOX_HEIGHT, build_buoyancy, run_box
 from sphere_newton.validation.cloth_barrier import validate_cloth_barrier
@@ -109,6 +110,21 @@ def test_buoyancy_short_light_box_floats_upright(method):
     assert abs(r["draft"] / exact - 1.0) < 0.06, (r["draft"], exact)
     assert r["bottom"] > 0.02
     assert r["tilt_deg_max"] < 10.0
+
+
+@pytest.mark.parametrize("method", [m.name for m in all_methods() if m.two_way_rigid])
+def test_a_heavy_box_settling_into_water_gains_no_energy(method):
+    """A 950 kg/m^3 box sinking into water from rest (the buoyancy case, 10 frames): the energy of fluid and box
+    never rises above its start. PCISPH rose 4.0% in these 10 frames while its predicted densities held
+    the body's wall where it was at the substep's start; with the wall advanced by the body's velocity it
+    falls from the first frame (-0.14%), as the other methods' does."""
+    _, _, stepper, _ = build_buoyancy(950.0, 0.02, device=DEVICE, method=method)
+    stepper.energy.bound = 1.0  # measure the rise here instead of raising at 1%
+    gains = []
+    for _ in range(10):
+        stepper.step()
+        gains.append(stepper.energy.diagnostics(stepper.state)["energy_gain"])
+    assert max(gains) < 0.001, gains
 
 
 def test_buoyancy_rejects_a_tank_too_narrow_or_water_too_shallow():

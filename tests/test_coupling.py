@@ -17,6 +17,7 @@ from sphere_newton.scene import add_fluid_block, make_scene
 from sphere_newton.scene.bodies import add_free_box, make_rigid_solver
 from sphere_newton.scene.emitter import add_emitter
 from sphere_newton.sph import SolverSPH, SPHConfig
+from sphere_newton.sph.methods import all_methods
 
 DEVICE = "cpu"
 SPACING = 0.02
@@ -47,11 +48,12 @@ def _free_flying_model():
 
 
 @pytest.mark.parametrize("body_force", ["reaction", "surface"])
-@pytest.mark.parametrize("method", ["wcsph", "dfsph", "iisph"])
+@pytest.mark.parametrize("method", [m.name for m in all_methods() if m.two_way_rigid])
 def test_momentum_exchange_is_equal_and_opposite(method, body_force):
     """Fluid + cloth + body momentum is conserved (no external force) to 1% of what was exchanged when the body
-    gets the reaction of WCSPH's explicit wall force, or of DFSPH's two velocity solves; the surface pressure
-    is not the fluid's exact reaction: within 10% (measured 0.4-7.7%, docs/coupling.md)."""
+    gets the reaction of the method's wall force (WCSPH's explicit force, PCISPH's last iteration, DFSPH's two
+    velocity solves, IISPH's relaxed pressures); the surface pressure is not the fluid's exact reaction: within
+    10% (docs/coupling.md)."""
     model, body, fluid_ids, cloth_ids = _free_flying_model()
     fluid = SolverSPH(model, SPHConfig(method=method, speed_of_sound=20.0, viscosity_alpha=0.05))
     cloth = SolverClothXPBD(model, ClothConfig(damping=0.0, substeps=1, iterations=4))
@@ -188,10 +190,12 @@ def test_bad_values_raise_naming_the_field():
         FluidClothCoupling(fluid, cloth, iterations=0)
     with pytest.raises(ValueError, match="side_passes"):
         FluidClothCoupling(fluid, cloth, side_passes=0)
-    with pytest.raises(ValueError, match="SPHConfig.method"):
-        FluidRigidCoupling(SolverSPH(model, SPHConfig(speed_of_sound=20.0, method="pcisph")))
+    with pytest.raises(ValueError, match="SPHConfig.boundary 'simple'"):
+        FluidRigidCoupling(SolverSPH(model, SPHConfig(speed_of_sound=20.0, boundary="simple")))
     with pytest.raises(ValueError, match="substeps"):
         SceneStepper(model, fluid=fluid, substeps=0)
+    with pytest.raises(ValueError, match="body_force"):
+        SceneStepper(model, fluid=fluid, body_force="pressure")
     for bad in (-1, 2.5):
         with pytest.raises(ValueError, match="fixed_cloth_substep"):
             SceneStepper(model, fluid=fluid, fixed_cloth_substep=bad)

@@ -99,7 +99,7 @@ class FluidRigidCoupling:
     ``state.body_f``) before stepping the rigid solver.
 
     The fluid's method and boundary model must give a wall reaction (``SolverSPH.supports_two_way_rigid``:
-    WCSPH, DFSPH and IISPH with the pressure boundary; PCISPH would need its iterated wall term per iteration).
+    every registered method (WCSPH, PCISPH, DFSPH, IISPH) with the pressure or no-slip boundary, not the simple one).
     """
 
     BODY_FORCES = ("surface", "reaction")

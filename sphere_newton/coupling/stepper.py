@@ -118,6 +118,8 @@ class SceneStepper:
         if not isinstance(fixed_cloth_substep, (bool, int)) or fixed_cloth_substep < 0:
             raise ValueError(f"fixed_cloth_substep must be a bool or a non-negative integer (cloth substeps per "
                              f"coupled step); got {fixed_cloth_substep!r}")
+        if body_force not in FluidRigidCoupling.BODY_FORCES:
+            raise ValueError(f"body_force must be one of {FluidRigidCoupling.BODY_FORCES}; got {body_force!r}")
         self.rigid_substeps = rigid_substeps
         self.substeps = substeps
         self.model = model

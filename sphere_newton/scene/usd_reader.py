@@ -733,6 +733,7 @@ def load_usd(
     name: str | None = None,
     config=None,
     emitter_builder: EmitterBuilder | None = build_usd_emitter,
+    body_force: str = "surface",
     **config_overrides,
 ):
     """Build a ready :class:`~sphere_newton.scene.base.Scene` from a USD stage (path or ``Usd.Stage``).
@@ -756,6 +757,8 @@ def load_usd(
         emitter_builder: Builds each emitter prim (:data:`EmitterBuilder`; default
             :func:`~sphere_newton.scene.usd_emitters.build_usd_emitter`, whose :class:`~.emitter.Emitter`
             handles the stepper runs); ``None`` refuses a stage with emitter prims unless ``emitters="skip"``.
+        body_force: How rigid bodies feel the fluid (:class:`~sphere_newton.coupling.FluidRigidCoupling`):
+            ``"surface"`` (default) or ``"reaction"``.
         **config_overrides: :class:`~sphere_newton.sph.SPHConfig` fields, overriding the stage.
     """
     if not isinstance(worlds, int) or isinstance(worlds, bool) or worlds < 1:
@@ -911,7 +914,7 @@ def load_usd(
     # move per coupled step must stay small against the spacing, docs/coupling.md)
     substeps = rigid_substeps if (fluid is not None and rigid is not None and model.body_count) else 1
     stepper = SceneStepper(model, fluid=fluid, frame_dt=frame_dt, capture=capture, substeps=substeps, cloth=cloth,
-                           rigid=rigid, rigid_substeps=rigid_substeps, emitters=stepper_emitters)
+                           rigid=rigid, rigid_substeps=rigid_substeps, emitters=stepper_emitters, body_force=body_force)
     if fixed_dt is not None:
         stepper.substeps = max(1, round(frame_dt / fixed_dt))
         stepper.frame_dt = stepper.substeps * float(fixed_dt)
