@@ -4,7 +4,7 @@
 crate of 400 kg/m^3 (draft 0.04 m) released just above 0.12 m of water in a 0.4 m tank, with the stage's own
 settings (WCSPH, artificial viscosity 0.02, 0.02 m spacing). Prints the ball's centre against the level and the
 crate's draft error, the level from the fluid's volume (docs/validation.md, the ruler) plus both bodies'
-submerged volumes, all averaged over the last 0.5 s.
+submerged volumes, averaged over the last 0.5 s (and the crate's draft every 0.5 s on the way).
 
     python benchmarks/buoyancy_usd_scene.py
     python benchmarks/buoyancy_usd_scene.py --body-force reaction
@@ -67,6 +67,10 @@ def main(argv=None) -> int:
     for frame in range(frames):
         stepper.step()
         gains.append(stepper.energy.diagnostics(stepper.state)["energy_gain"])
+        if (frame + 1) % keep == 0:  # the crate's draft every 0.5 s (the level of this moment)
+            z = stepper.state.body_q.numpy()[:, 2]
+            print(f"  t = {(frame + 1) * stepper.frame_dt:.1f} s: crate draft "
+                  f"{1000 * level_and_submersion(fluid_volume, float(z[0]), float(z[1]))[1]:.1f} mm", flush=True)
         if frame >= frames - keep:
             heights.append(stepper.state.body_q.numpy()[:, 2].copy())
     ball_z, crate_z = np.mean(heights, axis=0)

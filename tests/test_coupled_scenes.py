@@ -115,9 +115,9 @@ def test_buoyancy_short_light_box_floats_upright(method):
 @pytest.mark.parametrize("method", [m.name for m in all_methods() if m.two_way_rigid])
 def test_a_heavy_box_settling_into_water_gains_no_energy(method):
     """A 950 kg/m^3 box sinking into water from rest (the buoyancy case, 10 frames): the energy of fluid and box
-    never rises above its start. PCISPH rose 4.0% in these 10 frames while its predicted densities held
-    the body's wall where it was at the substep's start; with the wall advanced by the body's velocity it
-    falls from the first frame (-0.14%), as the other methods' does."""
+    never rises above its start (measured: its largest value -0.12% / -0.04% / -0.08%, WCSPH / DFSPH / IISPH). PCISPH,
+    coupled in a variant whose predicted densities held the body's wall where it was at the substep's start, rose
+    4.0% here (docs/coupling.md, Limitations)."""
     _, _, stepper, _ = build_buoyancy(950.0, 0.02, device=DEVICE, method=method)
     stepper.energy.bound = 1.0  # measure the rise here instead of raising at 1%
     gains = []

@@ -51,8 +51,8 @@ def _free_flying_model():
 @pytest.mark.parametrize("method", [m.name for m in all_methods() if m.two_way_rigid])
 def test_momentum_exchange_is_equal_and_opposite(method, body_force):
     """Fluid + cloth + body momentum is conserved (no external force) to 1% of what was exchanged when the body
-    gets the reaction of the method's wall force (WCSPH's explicit force, PCISPH's last iteration, DFSPH's two
-    velocity solves, IISPH's relaxed pressures); the surface pressure is not the fluid's exact reaction: within
+    gets the reaction of the method's wall force (WCSPH's explicit force, DFSPH's two velocity solves, IISPH's
+    relaxed pressures); the surface pressure is not the fluid's exact reaction: within
     10% (docs/coupling.md)."""
     model, body, fluid_ids, cloth_ids = _free_flying_model()
     fluid = SolverSPH(model, SPHConfig(method=method, speed_of_sound=20.0, viscosity_alpha=0.05))
@@ -190,6 +190,8 @@ def test_bad_values_raise_naming_the_field():
         FluidClothCoupling(fluid, cloth, iterations=0)
     with pytest.raises(ValueError, match="side_passes"):
         FluidClothCoupling(fluid, cloth, side_passes=0)
+    with pytest.raises(ValueError, match="SPHConfig.method 'pcisph'"):
+        FluidRigidCoupling(SolverSPH(model, SPHConfig(speed_of_sound=20.0, method="pcisph")))
     with pytest.raises(ValueError, match="SPHConfig.boundary 'simple'"):
         FluidRigidCoupling(SolverSPH(model, SPHConfig(speed_of_sound=20.0, boundary="simple")))
     with pytest.raises(ValueError, match="substeps"):

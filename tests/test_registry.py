@@ -63,5 +63,5 @@ def test_no_method_name_is_compared_outside_the_registry():
 def test_traits_describe_every_method():
     explicit = [m.name for m in all_methods() if m.explicit]
     assert explicit == ["wcsph"]
-    assert {m.name for m in all_methods() if m.two_way_rigid} == {"wcsph", "pcisph", "dfsph", "iisph"}
+    assert {m.name for m in all_methods() if m.two_way_rigid} == {"wcsph", "dfsph", "iisph"}
     assert len({m.style for m in all_methods()}) == len(PRESSURE_METHODS)  # each its own look in the plots

@@ -22,7 +22,6 @@ from sphere_newton.scene.usd_reader import (
     winding_numbers,
 )
 from sphere_newton.scene.usd_emitters import build_usd_emitter
-from sphere_newton.sph.methods import all_methods
 from sphere_newton.sph.solver import SolverSPH
 from sphere_newton.viz.usd import UsdRecorder
 
@@ -517,10 +516,9 @@ def test_rigid_bodies_in_several_worlds(tmp_path):
     assert z[0] == pytest.approx(z[1], abs=1e-6) and z[0] == pytest.approx(0.1, abs=5e-3)  # resting on the ground
 
 
-def test_rigid_bodies_load_with_every_method_and_refuse_the_simple_boundary(tmp_path):
-    """Two-way rigid coupling takes every registered method: a stage with a rigid body loads with each (set on the
-    prim or given by the caller); the simple boundary gives no wall reaction, so it fails at load, naming the prim
-    that set newton:sph:boundary (or the first fluid prim when the caller chose it)."""
+def test_rigid_bodies_need_wcsph_or_dfsph(tmp_path):
+    """Two-way rigid coupling takes WCSPH or DFSPH: a stage with a rigid body and pcisph fails at load, naming
+    the prim that set newton:sph:method (or the first fluid prim when the caller chose the method)."""
     st = new_stage(tmp_path / "r.usda")
     add_water(st, size=0.06)
     crate = UsdGeom.Cube.Define(st, "/World/Crate")
@@ -529,18 +527,18 @@ def test_rigid_bodies_load_with_every_method_and_refuse_the_simple_boundary(tmp_
     for api in (UsdPhysics.RigidBodyAPI, UsdPhysics.CollisionAPI, UsdPhysics.MassAPI):
         api.Apply(crate.GetPrim())
     water = st.GetPrimAtPath("/World/Water")
-    attr(water, "newton:sph:method", Sdf.ValueTypeNames.Token, "pcisph")
+    attr(water, "newton:sph:method", Sdf.ValueTypeNames.Token, "dfsph")
     st.GetRootLayer().Save()
-    assert load_usd(tmp_path / "r.usda", device="cpu").stepper.fluid_rigid is not None  # pcisph from the prim
-    for method in [m.name for m in all_methods()]:
-        assert load_usd(tmp_path / "r.usda", device="cpu", method=method).stepper.fluid_rigid is not None
-    with pytest.raises(UsdSchemaError, match=r"^/World/Water\.newton:sph:boundary: is 'simple' \(given by the "
-                       r"caller.*rigid bodies.*boundaries pressure, noslip"):
-        load_usd(tmp_path / "r.usda", device="cpu", boundary="simple")
-    attr(water, "newton:sph:boundary", Sdf.ValueTypeNames.Token, "simple")
+    assert load_usd(tmp_path / "r.usda", device="cpu").stepper.fluid_rigid is not None  # dfsph from the prim
+    with pytest.raises(UsdSchemaError, match=r"^/World/Water\.newton:sph:method: is 'pcisph' \(given by the caller"):
+        load_usd(tmp_path / "r.usda", device="cpu", method="pcisph")
+    water.GetAttribute("newton:sph:method").Set("pcisph")
     st.GetRootLayer().Save()
-    with pytest.raises(UsdSchemaError, match=r"^/World/Water\.newton:sph:boundary: is 'simple' \(set on this prim\)"):
+    with pytest.raises(UsdSchemaError, match=r"^/World/Water\.newton:sph:method: is 'pcisph' \(set on this prim\)"
+                       r".*rigid bodies.*methods wcsph, dfsph, iisph"):
         load_usd(tmp_path / "r.usda", device="cpu")
+    scene = load_usd(tmp_path / "r.usda", device="cpu", method="wcsph")
+    assert scene.stepper.fluid_rigid is not None
 
 
 @pytest.mark.parametrize("name", ["waterfall", "bunny", "float"])

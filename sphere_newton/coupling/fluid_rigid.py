@@ -99,7 +99,8 @@ class FluidRigidCoupling:
     ``state.body_f``) before stepping the rigid solver.
 
     The fluid's method and boundary model must give a wall reaction (``SolverSPH.supports_two_way_rigid``:
-    every registered method (WCSPH, PCISPH, DFSPH, IISPH) with the pressure or no-slip boundary, not the simple one).
+    WCSPH, DFSPH and IISPH with the pressure or no-slip boundary; PCISPH, coupled, diverged in the Float scene:
+    docs/coupling.md).
     """
 
     BODY_FORCES = ("surface", "reaction")

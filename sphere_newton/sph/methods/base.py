@@ -234,7 +234,7 @@ class PressureMethod(ABC):
     def wall_pressure_factor(self, view) -> wp.array:
         """Per-particle ``kappa_i`` such that the wall's pressure acceleration on particle i in this substep was
         ``-kappa_i rho0 grad gamma_i`` (for two-way rigid coupling). A method without :attr:`two_way_rigid`
-        refuses, naming the field."""
+        (PCISPH: coupled, it diverged in the Float scene, docs/coupling.md) refuses, naming the field."""
         raise ValueError(f"SPHConfig.method {self.name!r} gives no wall reaction for two-way rigid coupling")
 
     def reset(self, keep: np.ndarray) -> None:

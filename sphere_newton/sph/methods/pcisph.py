@@ -4,8 +4,7 @@
 Per substep, with the non-pressure acceleration ``a_np`` fixed, iterate:
 
 1. predict ``x*_i = x_i + dt (v_i + dt (a_np + a_p))``;
-2. predicted density ``rho*_i`` at x* (fluid neighbours plus the wall integral, a moving body's wall advanced
-   with its velocity);
+2. predicted density ``rho*_i`` at x* (fluid neighbours plus the wall integral);
 3. ``p_i <- max(p_i + delta_i (rho*_i - rho0), 0)`` with
    ``delta_i = 1 / (dt^2 (2 m_i^2 sum_lattice |grad W|^2 / rho0^2 + grad gamma_i . (I - T_i)^-1 grad gamma_i))``:
    the lattice term of Solenthaler and Pajarola plus the wall's own response (without it the iteration
@@ -134,13 +133,11 @@ def pcisph_correct_pressure(
                 continue
             rho += fp.mass[j] * kernel_w(wp.sqrt(r2), params.h, params.kernel)
     rho0 = fp.rest_density[i]
-    dt = stats[F_DT]
     if params.wall_density != 0:
         gamma, grad, d_min, n_min, sup, tan, k_min, flux = sample_colliders(colliders, body_q, body_qd, xi, w,
                                                                             params.h, wp.vec3(0.0))
-        # moving bodies' walls predicted to the end of the substep too (to first order: their flux, the rate at
-        # which their wall volume sweeps over x*), so a body entering the fluid meets the pressure it will cause
-        rho += rho0 * (gamma - dt * flux)
+        rho += rho0 * gamma
+    dt = stats[F_DT]
     m = fp.mass[i]
     # density response to the particle's own pressure: the fluid (lattice) part and the wall's
     gw = walls.grad[i]
@@ -184,21 +181,9 @@ def pcisph_pressure_accel(
     # the mirror weighted by the pressure the particle carries, as the hydrostatic term is (PCISPH above)
     g = gravity[wp.max(fp.world[i], 0)]
     weight = pressure_weight(fp.pressure[i], rho0, g, params.h)
-    # the hydrostatic term with the particle's density, as the other methods and the wall reaction have it
-    a += wall_pressure_accel(params, fp.pressure[i], fp.density[i], rho0, walls.support[i], walls.tangent[i], g,
+    a += wall_pressure_accel(params, fp.pressure[i], rho0, rho0, walls.support[i], walls.tangent[i], g,
                              weight * variation)
     accel_p[i] = a
-
-
-@wp.kernel
-def pcisph_wall_factor(fp: FluidParticles, out: wp.array[float]):
-    """``kappa_i = p_i / rho0^2``: the wall's pressure acceleration of the last iteration is ``-kappa_i rho0 grad
-    gamma_i`` (:func:`pcisph_pressure_accel`), from the final pressures and the substep's own wall terms."""
-    i = wp.tid()
-    out[i] = 0.0
-    if fluid_at(fp, i):
-        rho0 = fp.rest_density[i]
-        out[i] = fp.pressure[i] / (rho0 * rho0)
 
 
 class PCISPH(PressureMethod):
@@ -207,7 +192,6 @@ class PCISPH(PressureMethod):
     name = "pcisph"
     Options = PCISPHOptions
     description = "predictive-corrective incompressible, iterated on predicted positions"
-    two_way_rigid = True
     validation_overrides = {"dt_max": 2.0e-3, "pcisph_tolerance": 5.0e-4}
     style = ("tab:orange", "s", "--")
     profile_kernels = ("nonpressure_forces", "pcisph_predict", "pcisph_correct_pressure", "pcisph_pressure_accel")
@@ -218,7 +202,6 @@ class PCISPH(PressureMethod):
         device = solver.model.device
         self.x_pred = wp.zeros(n, dtype=wp.vec3, device=device)
         self.accel_p = wp.zeros(n, dtype=wp.vec3, device=device)
-        self._wall_factor = wp.zeros(n, dtype=float, device=device)
         _, self.lattice_grad2 = lattice_sums(solver.spacing, solver.support_radius, solver.config.kernel)
         o = options
         self.rule = stop_rule(o.tolerance, o.max_error, o.min_iterations, o.max_iterations)
@@ -249,15 +232,6 @@ class PCISPH(PressureMethod):
 
         wp.capture_while(s.status_pc_cond, iteration)
         return self.accel_p, None
-
-    def wall_pressure_factor(self, view) -> wp.array:
-        """The final iteration's ``p_i / rho0^2``: its pressure acceleration is the one the particles get, its wall
-        part taken at the substep's positions, where the wall reaction is evaluated (predicted positions enter
-        the densities only)."""
-        s = self.solver
-        wp.launch(pcisph_wall_factor, dim=s.model.particle_count, inputs=[view.fluid(), self._wall_factor],
-                  device=s.model.device)
-        return self._wall_factor
 
 
 METHOD = PCISPH
