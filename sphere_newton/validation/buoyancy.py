@@ -64,9 +64,9 @@ def tank_height(depth: float = DEPTH) -> float:
 def build_buoyancy(box_density: float, spacing: float = 0.02, device=None, substeps: int = 10,
                    method: str = "wcsph", tank: float = TANK, depth: float = DEPTH, body_force: str = "surface"):
     """Tank (``tank`` wide and long), water at rest (``depth`` deep, whole layers), a free box resting on the
-    surface; returns (model, fluid, stepper, body). The fluid runs ``method`` (a method that gives two-way rigid coupling
-    its wall reaction: WCSPH, DFSPH, IISPH); the box feels it by ``body_force`` (:class:`~sphere_newton.coupling.
-    FluidRigidCoupling`)."""
+    surface; returns (model, fluid, stepper, body). The fluid runs ``method`` (a method that gives two-way rigid
+    coupling its wall reaction: WCSPH, DFSPH, IISPH); the box feels it by ``body_force``
+    (:class:`~sphere_newton.coupling.FluidRigidCoupling`)."""
     _check(box_density, spacing, tank, depth)
     builder = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, -9.81))
     SolverSPH.register_custom_attributes(builder)
