@@ -539,6 +539,11 @@ def test_rigid_bodies_need_wcsph_or_dfsph(tmp_path):
         load_usd(tmp_path / "r.usda", device="cpu")
     scene = load_usd(tmp_path / "r.usda", device="cpu", method="wcsph")
     assert scene.stepper.fluid_rigid is not None
+    assert scene.stepper.fluid_rigid.body_force == "surface"  # the default body force
+    scene = load_usd(tmp_path / "r.usda", device="cpu", method="wcsph", body_force="reaction")
+    assert scene.stepper.fluid_rigid.body_force == "reaction"
+    with pytest.raises(ValueError, match="body_force must be one of"):
+        load_usd(tmp_path / "r.usda", device="cpu", method="wcsph", body_force="pressure")
 
 
 @pytest.mark.parametrize("name", ["waterfall", "bunny", "float"])
