@@ -25,11 +25,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from sphere_newton.scene import load_usd  # noqa: E402
+from sphere_newton.sph.config import parse_overrides  # noqa: E402
 
 SCENE = ROOT / "benchmarks" / "scenes" / "ball_and_crate.usda"
-TANK_AREA = 0.4 * 0.4
-BALL_RADIUS, BALL_DENSITY = 0.05, 0.2618 / (4.0 / 3.0 * math.pi * 0.05**3)
-CRATE_SIZE, CRATE_MASS = 0.1, 0.4
+TANK_AREA = 0.4 * 0.4  # the stage's geometry (its masses are read from the model)
+BALL_RADIUS = 0.05
+CRATE_SIZE = 0.1
 RHO_WATER = 1000.0
 
 
@@ -52,12 +53,12 @@ def main(argv=None) -> int:
     p.add_argument("--config", nargs="*", default=[], help="SPHConfig overrides, field=value")
     p.add_argument("--device", default="cpu")
     args = p.parse_args(argv)
-    overrides = {}
-    for item in args.config:
-        key, value = item.split("=", 1)
-        overrides[key] = float(value) if value.replace(".", "", 1).replace("e-", "", 1).isdigit() else value
+    overrides = parse_overrides(args.config)
     scene = load_usd(SCENE, device=args.device, body_force=args.body_force, **overrides)
     stepper = scene.stepper
+    bodies = [scene.info["path_body_map"][path] for path in ("/World/Ball", "/World/Crate")]
+    ball_mass, crate_mass = (float(m) for m in stepper.model.body_mass.numpy()[bodies])
+    ball_density = ball_mass / (4.0 / 3.0 * math.pi * BALL_RADIUS**3)
     spacing = float(stepper.fluid.spacing)
     fluid_volume = stepper.fluid.fluid_count * spacing**3  # the lattice cells the particles were made on
     frames = int(round(args.duration / stepper.frame_dt))
@@ -68,19 +69,19 @@ def main(argv=None) -> int:
         stepper.step()
         gains.append(stepper.energy.diagnostics(stepper.state)["energy_gain"])
         if (frame + 1) % keep == 0:  # the crate's draft every 0.5 s (the level of this moment)
-            z = stepper.state.body_q.numpy()[:, 2]
+            z = stepper.state.body_q.numpy()[bodies, 2]
             print(f"  t = {(frame + 1) * stepper.frame_dt:.1f} s: crate draft "
                   f"{1000 * level_and_submersion(fluid_volume, float(z[0]), float(z[1]))[1]:.1f} mm", flush=True)
         if frame >= frames - keep:
-            heights.append(stepper.state.body_q.numpy()[:, 2].copy())
+            heights.append(stepper.state.body_q.numpy()[bodies, 2])
     ball_z, crate_z = np.mean(heights, axis=0)
     level, draft = level_and_submersion(fluid_volume, float(ball_z), float(crate_z))
-    exact = CRATE_MASS / (RHO_WATER * CRATE_SIZE**2)
+    exact = crate_mass / (RHO_WATER * CRATE_SIZE**2)
     print(f"body force {args.body_force}, config {overrides or 'as on the stage'}: {stepper.fluid.fluid_count} "
           f"particles, {args.duration:g} s, {time.perf_counter() - start:.0f} s wall")
-    print(f"  level {1000 * level:.2f} mm; ball ({BALL_DENSITY:.0f} kg/m^3) centre {1000 * (ball_z - level):+.2f} mm "
+    print(f"  level {1000 * level:.2f} mm; ball ({ball_density:.0f} kg/m^3) centre {1000 * (ball_z - level):+.2f} mm "
           f"from it ({(ball_z - level) / spacing:+.3f} spacings; Archimedes 0)")
-    print(f"  crate ({CRATE_MASS / CRATE_SIZE**3:.0f} kg/m^3) draft {1000 * draft:.2f} mm against {1000 * exact:.1f} "
+    print(f"  crate ({crate_mass / CRATE_SIZE**3:.0f} kg/m^3) draft {1000 * draft:.2f} mm against {1000 * exact:.1f} "
           f"({100 * (draft / exact - 1.0):+.1f}%, {(draft - exact) / spacing:+.3f} spacings); largest energy rise "
           f"{100 * max(gains):+.3f}%")
     return 0
