@@ -24,7 +24,7 @@ from sphere_newton.sph.methods import all_methods  # noqa: E402
 from sphere_newton.validation.buoyancy import DEPTH, DENSITIES, SPACINGS, TANK, run_box  # noqa: E402
 from sphere_newton.validation.water_level import check_rulers  # noqa: E402
 
-BOX_FIELDS = ["method", "body_force", "tank", "depth", "box_density", "spacing", "box_particles_tall", "particles", "draft_exact",
+BOX_FIELDS = ["method", "body_force", "start", "tank", "depth", "box_density", "spacing", "box_particles_tall", "particles", "draft_exact",
               "draft", "draft_error_signed", "level", "level_pressure", "draft_pressure", "level_kernel", "bottom",
               "bottom_spread", "tilt_deg", "tilt_deg_max", "drift", "speed", "particles_lost", "wall_seconds"]
 RULER_FIELDS = ["particles", "spacing", "known_level", "volume_error", "pressure_error", "pressure_error_spacings",
@@ -59,10 +59,17 @@ def main(argv=None) -> int:
     p.add_argument("--depth", type=float, default=DEPTH, help=f"water depth before the box [m] (default: {DEPTH:g})")
     p.add_argument("--body-force", default="surface", choices=("surface", "reaction"),
                    help="how the box feels the water (FluidRigidCoupling; default: surface)")
+    p.add_argument("--starts", nargs="+", default=["surface"],
+                   help="where each box starts: 'surface' (its bottom on the water, the default) or an offset from "
+                        "its Archimedes position in particle spacings (e.g. -0.5 0.5: half a spacing below, above)")
     p.add_argument("--skip-rulers", action="store_true")
     p.add_argument("--out", default="docs/buoyancy_sweep.csv")
     p.add_argument("--ruler-out", default="docs/buoyancy_ruler.csv")
     args = p.parse_args(argv)
+    try:
+        starts = [None if v == "surface" else float(v) for v in args.starts]
+    except ValueError:
+        p.error(f"--starts takes 'surface' or numbers of spacings; got {args.starts}")
     device = args.device or str(wp.get_device())
     if not args.skip_rulers:
         for n in args.ruler_particles:
@@ -73,13 +80,14 @@ def main(argv=None) -> int:
             print({k: r[k] for k in RULER_FIELDS}, flush=True)
     for s in args.spacings:
         for rho in args.densities:
-            start = time.perf_counter()
-            r = run_box(rho, s, args.duration, device=device, method=args.method, tank=args.tank,
-                        depth=args.depth, body_force=args.body_force)
-            r["method"] = args.method
-            r["wall_seconds"] = time.perf_counter() - start
-            _append(Path(args.out), BOX_FIELDS, r)
-            print({k: r[k] for k in BOX_FIELDS}, flush=True)
+            for box_start in starts:
+                start = time.perf_counter()
+                r = run_box(rho, s, args.duration, device=device, method=args.method, tank=args.tank,
+                            depth=args.depth, body_force=args.body_force, start=box_start)
+                r["method"] = args.method
+                r["wall_seconds"] = time.perf_counter() - start
+                _append(Path(args.out), BOX_FIELDS, r)
+                print({k: r[k] for k in BOX_FIELDS}, flush=True)
     return 0
 
 

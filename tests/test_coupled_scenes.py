@@ -13,7 +13,7 @@ import newton
 from sphere_newton.scene import SCENES, make_scene
 from sphere_newton.sph.methods import all_methods
 from sphere_newton.colliders import GEO_MESH, local_sdf
-from sphere_newton.validation.buoyancy import BOX_HEIGHT, build_buoyancy, run_box
+from sphere_newton.validation.buoyancy import BOX_HEIGHT, build_buoyancy, placed_in_water, run_box
 from sphere_newton.validation.cloth_barrier import validate_cloth_barrier
 
 DEVICE = "cpu"
@@ -125,6 +125,28 @@ def test_a_heavy_box_settling_into_water_gains_no_energy(method):
         stepper.step()
         gains.append(stepper.energy.diagnostics(stepper.state)["energy_gain"])
     assert max(gains) < 0.001, gains
+
+
+def test_a_box_released_below_its_draft_rises_back():
+    """A 470 kg/m^3 box released half a spacing below its Archimedes position (the particles where it is left
+    out) rises: after 1.5 s it is at most 0.25 spacings too deep (measured 2026-12-21, CPU: +0.15 spacings after 2 s,
+    where the box released on the surface rests at +0.02; the surface correction lifts it only out of what its
+    energy tank holds, docs/validation.md, Buoyancy, "Where the box starts")."""
+    _, _, reached = placed_in_water(470.0, 0.02, -0.5)
+    assert abs(reached + 0.5) < 0.1
+    r = run_box(470.0, spacing=0.02, duration=1.5, average=0.3, device=DEVICE, start=-0.5)
+    assert r["particles_lost"] == 0
+    assert r["start"] == -0.5
+    assert (r["draft"] - r["draft_exact"]) / 0.02 < 0.25, r["draft"]
+
+
+def test_buoyancy_start_is_checked():
+    with pytest.raises(ValueError, match="start"):
+        build_buoyancy(500.0, 0.02, device=DEVICE, start="deep")
+    with pytest.raises(ValueError, match="start"):
+        build_buoyancy(500.0, 0.02, device=DEVICE, start=float("nan"))
+    with pytest.raises(ValueError, match="start"):
+        placed_in_water(950.0, 0.02, -2.0)  # the 950 kg/m^3 box two spacings deeper would stand on the floor
 
 
 def test_buoyancy_rejects_a_tank_too_narrow_or_water_too_shallow():

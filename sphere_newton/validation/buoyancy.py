@@ -27,7 +27,8 @@ import newton
 from ..coupling.stepper import SceneStepper
 from ..scene.bodies import add_free_box, add_rigid_floor, make_rigid_solver
 from ..scene.colliders import add_box_container
-from ..scene.fluid import add_fluid_block
+from ..scene.fluid import add_fluid_block, add_fluid_particles
+from ..sph.body_surface import shape_distance
 from ..sph.config import SPHConfig
 from ..sph.solver import SolverSPH
 from .water_level import kernel_level, pressure_level, volume_level
@@ -61,22 +62,67 @@ def tank_height(depth: float = DEPTH) -> float:
     return max(TANK_HEIGHT, depth + 2.0 * BOX_HEIGHT)
 
 
+def _check_start(start) -> None:
+    if start is not None and not (isinstance(start, (int, float)) and not isinstance(start, bool)
+                                  and math.isfinite(start)):
+        raise ValueError(f"start must be None (the box's bottom on the water) or a finite offset from Archimedes' "
+                         f"position in particle spacings; got {start!r}")
+
+
+def placed_in_water(box_density: float, spacing: float, start: float, tank: float = TANK,
+                    depth: float = DEPTH) -> tuple[np.ndarray, float, float]:
+    """The tank's lattice (:func:`~sphere_newton.scene.add_fluid_block`'s, ``depth`` deep) without the particles
+    closer than 0.4 spacings to a box placed with its bottom ``start`` spacings above its Archimedes position
+    (negative: below), against the level the remaining particles give (:func:`~.water_level.volume_level`).
+    Returns the particles, the box's bottom [m] and the offset reached [spacings]: particles leave in whole layers,
+    so the level moves in steps as the box goes down; the nearest bottom on a scan of 0.01 spacings is taken, and
+    one more than 0.1 spacings from ``start`` (the box's bottom at least half a spacing above the floor) raises."""
+    counts = np.floor(np.array([tank, tank, depth]) / spacing + 1e-6).astype(int)
+    index = np.stack(np.meshgrid(*[np.arange(c) for c in counts], indexing="ij"), axis=-1).reshape(-1, 3)
+    grid = np.array([-tank / 2, -tank / 2, 0.0]) + (index + 0.5) * spacing
+    half = (BOX_HALF_WIDTH, BOX_HALF_WIDTH, BOX_HEIGHT / 2)
+    draft = BOX_HEIGHT * box_density / RHO_WATER
+
+    def offset(bottom: float) -> tuple[float, np.ndarray]:
+        sdf = shape_distance(grid - np.array([0.0, 0.0, bottom + half[2]]), int(newton.GeoType.BOX), half)[:, 0]
+        keep = sdf >= 0.4 * spacing
+        level = volume_level(keep.sum() * spacing**3, tank * tank, bottom, (2.0 * BOX_HALF_WIDTH) ** 2, BOX_HEIGHT)
+        return (bottom - (level - draft)) / spacing, keep
+
+    bottoms = np.arange(0.5 * spacing, counts[2] * spacing + spacing, 0.01 * spacing)
+    misses = [abs(offset(b)[0] - start) for b in bottoms]
+    bottom = float(bottoms[int(np.argmin(misses))])
+    reached, keep = offset(bottom)
+    if abs(reached - start) > 0.1:
+        raise ValueError(f"start = {start!r} spacings cannot be reached in this tank (nearest: {reached:+.2f}, the "
+                         "box's bottom at least half a spacing above the floor)")
+    return grid[keep], bottom, float(reached)
+
+
 def build_buoyancy(box_density: float, spacing: float = 0.02, device=None, substeps: int = 10,
-                   method: str = "wcsph", tank: float = TANK, depth: float = DEPTH, body_force: str = "surface"):
+                   method: str = "wcsph", tank: float = TANK, depth: float = DEPTH, body_force: str = "surface",
+                   start: float | None = None):
     """Tank (``tank`` wide and long), water at rest (``depth`` deep, whole layers), a free box resting on the
-    surface; returns (model, fluid, stepper, body). The fluid runs ``method`` (a method that gives two-way rigid
+    surface (``start=None``) or placed in the water with its bottom ``start`` spacings above its Archimedes
+    position (:func:`placed_in_water`: negative, below it; the particles where the box is are left out);
+    returns (model, fluid, stepper, body). The fluid runs ``method`` (a method that gives two-way rigid
     coupling its wall reaction: WCSPH, DFSPH, IISPH); the box feels it by ``body_force``
     (:class:`~sphere_newton.coupling.FluidRigidCoupling`)."""
     _check(box_density, spacing, tank, depth)
+    _check_start(start)
     builder = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, -9.81))
     SolverSPH.register_custom_attributes(builder)
     builder.begin_world()
     height = tank_height(depth)
     add_box_container(builder, (0.0, 0.0, height / 2), (tank / 2, tank / 2, height / 2))
-    add_fluid_block(builder, (-tank / 2, -tank / 2, 0.0), (tank / 2, tank / 2, depth), spacing)
+    if start is None:
+        add_fluid_block(builder, (-tank / 2, -tank / 2, 0.0), (tank / 2, tank / 2, depth), spacing)
+        bottom = _lattice_top(spacing, depth)
+    else:
+        particles, bottom, _ = placed_in_water(box_density, spacing, start, tank, depth)
+        add_fluid_particles(builder, particles, spacing)
     add_rigid_floor(builder)
-    top = _lattice_top(spacing, depth)
-    body = add_free_box(builder, (0.0, 0.0, top + BOX_HEIGHT / 2),
+    body = add_free_box(builder, (0.0, 0.0, bottom + BOX_HEIGHT / 2),
                         (BOX_HALF_WIDTH, BOX_HALF_WIDTH, BOX_HEIGHT / 2), box_density)
     builder.end_world()
     model = builder.finalize(device=device)
@@ -110,11 +156,11 @@ def tilt_degrees(q: Sequence[float]) -> float:
 
 def run_box(box_density: float, spacing: float = 0.02, duration: float = 3.0, average: float = 0.5, device=None,
             progress: Callable[[int, int], None] | None = None, method: str = "wcsph", tank: float = TANK,
-            depth: float = DEPTH, body_force: str = "surface") -> dict:
-    """Put one box on the water, let it settle for ``duration`` seconds and report where it floats (the tank,
-    the water's depth and the body force as :func:`build_buoyancy`'s)."""
+            depth: float = DEPTH, body_force: str = "surface", start: float | None = None) -> dict:
+    """Put one box on the water (or in it, ``start``), let it settle for ``duration`` seconds and report where it
+    floats (the tank, the water's depth, the body force and the start as :func:`build_buoyancy`'s)."""
     model, fluid, stepper, body = build_buoyancy(box_density, spacing, device, method=method, tank=tank,
-                                                 depth=depth, body_force=body_force)
+                                                 depth=depth, body_force=body_force, start=start)
     frames = int(round(duration / stepper.frame_dt))
     keep = max(1, int(round(average / stepper.frame_dt)))
     volume = fluid_volume(fluid, spacing)
@@ -143,6 +189,7 @@ def run_box(box_density: float, spacing: float = 0.02, duration: float = 3.0, av
     return {
         "box_density": float(box_density),
         "body_force": body_force,
+        "start": "surface" if start is None else float(start),
         "spacing": float(spacing),
         "tank": float(tank),
         "depth": float(depth),
@@ -215,9 +262,6 @@ def held_body_force(shape: str = "box", spacing: float = 0.02, body_force: str =
     capsule of radius 0.03 m and half height 0.04 m (along z). The water is a lattice without the particles
     closer than 0.4 spacings to the body."""
     from ..coupling.fluid_rigid import FluidRigidCoupling
-    from ..scene.fluid import add_fluid_particles
-    from ..sph.body_surface import shape_distance
-
     if shape not in HELD_SHAPES:
         raise ValueError(f"shape must be one of {HELD_SHAPES}; got {shape!r}")
     if body_force not in FluidRigidCoupling.BODY_FORCES:
@@ -278,5 +322,5 @@ def held_body_force(shape: str = "box", spacing: float = 0.02, body_force: str =
             "wall_seconds": time.perf_counter() - start}
 
 
-__all__ = ["DENSITIES", "HELD_SHAPES", "SPACINGS", "build_buoyancy", "fluid_volume", "held_body_force", "probes",
-           "run_box", "tank_height", "tilt_degrees", "validate_buoyancy"]
+__all__ = ["DENSITIES", "HELD_SHAPES", "SPACINGS", "build_buoyancy", "fluid_volume", "held_body_force",
+           "placed_in_water", "probes", "run_box", "tank_height", "tilt_degrees", "validate_buoyancy"]
