@@ -20,12 +20,13 @@ import warp as wp
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from sphere_newton.sph.diagnostics import SimulationDivergedError  # noqa: E402
 from sphere_newton.sph.methods import all_methods  # noqa: E402
 from sphere_newton.validation.buoyancy import DEPTH, DENSITIES, SPACINGS, TANK, run_box  # noqa: E402
 from sphere_newton.validation.water_level import check_rulers  # noqa: E402
 
-BOX_FIELDS = ["method", "body_force", "start", "tank", "depth", "box_density", "spacing", "box_particles_tall", "particles", "draft_exact",
-              "draft", "draft_error_signed", "level", "level_pressure", "draft_pressure", "level_kernel", "bottom",
+BOX_FIELDS = ["method", "body_force", "start", "tank", "depth", "box_density", "spacing", "box_particles_tall",
+              "particles", "draft_exact", "draft", "draft_error_signed", "level", "level_pressure", "draft_pressure", "level_kernel", "bottom",
               "bottom_spread", "tilt_deg", "tilt_deg_max", "drift", "speed", "particles_lost", "wall_seconds"]
 RULER_FIELDS = ["particles", "spacing", "known_level", "volume_error", "pressure_error", "pressure_error_spacings",
                 "pressure_near_error", "pressure_near_error_spacings", "kernel_error", "kernel_error_spacings",
@@ -82,8 +83,13 @@ def main(argv=None) -> int:
         for rho in args.densities:
             for box_start in starts:
                 start = time.perf_counter()
-                r = run_box(rho, s, args.duration, device=device, method=args.method, tank=args.tank,
-                            depth=args.depth, body_force=args.body_force, start=box_start)
+                try:
+                    r = run_box(rho, s, args.duration, device=device, method=args.method, tank=args.tank,
+                                depth=args.depth, body_force=args.body_force, start=box_start)
+                except (SimulationDivergedError, ValueError) as e:  # one box's failure is a result, not the end
+                    where = "surface" if box_start is None else box_start
+                    print(f"box {rho:g} kg/m^3, spacing {s:g} m, start {where}: {e}", flush=True)
+                    continue
                 r["method"] = args.method
                 r["wall_seconds"] = time.perf_counter() - start
                 _append(Path(args.out), BOX_FIELDS, r)

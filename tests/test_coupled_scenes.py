@@ -129,7 +129,7 @@ def test_a_heavy_box_settling_into_water_gains_no_energy(method):
 
 def test_a_box_released_below_its_draft_rises_back():
     """A 470 kg/m^3 box released half a spacing below its Archimedes position (the particles where it is left
-    out) rises: after 1.5 s it is at most 0.25 spacings too deep (measured 2026-12-21, CPU: +0.15 spacings after 2 s,
+    out) rises: after 1.5 s it is at most 0.25 spacings too deep (measured 2026-12-21, CPU: +0.13 spacings after 2 s,
     where the box released on the surface rests at +0.02; the surface correction lifts it only out of what its
     energy tank holds, docs/validation.md, Buoyancy, "Where the box starts")."""
     _, _, reached = placed_in_water(470.0, 0.02, -0.5)

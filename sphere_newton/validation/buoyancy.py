@@ -72,8 +72,10 @@ def _check_start(start) -> None:
 def placed_in_water(box_density: float, spacing: float, start: float, tank: float = TANK,
                     depth: float = DEPTH) -> tuple[np.ndarray, float, float]:
     """The tank's lattice (:func:`~sphere_newton.scene.add_fluid_block`'s, ``depth`` deep) without the particles
-    closer than 0.4 spacings to a box placed with its bottom ``start`` spacings above its Archimedes position
-    (negative: below), against the level the remaining particles give (:func:`~.water_level.volume_level`).
+    closer than half a spacing to a box placed with its bottom ``start`` spacings above its Archimedes position
+    (negative: below), against the level the remaining particles give (:func:`~.water_level.volume_level`); the
+    particles left are no closer to the box than a wall's first layer sits (0.4 spacings, as :func:`held_body_force`
+    leaves, pressed a 150 kg/m^3 box hard enough at the start to raise the energy 9-59% in the first frame).
     Returns the particles, the box's bottom [m] and the offset reached [spacings]: particles leave in whole layers,
     so the level moves in steps as the box goes down; the nearest bottom on a scan of 0.01 spacings is taken, and
     one more than 0.1 spacings from ``start`` (the box's bottom at least half a spacing above the floor) raises."""
@@ -85,7 +87,7 @@ def placed_in_water(box_density: float, spacing: float, start: float, tank: floa
 
     def offset(bottom: float) -> tuple[float, np.ndarray]:
         sdf = shape_distance(grid - np.array([0.0, 0.0, bottom + half[2]]), int(newton.GeoType.BOX), half)[:, 0]
-        keep = sdf >= 0.4 * spacing
+        keep = sdf >= 0.5 * spacing
         level = volume_level(keep.sum() * spacing**3, tank * tank, bottom, (2.0 * BOX_HALF_WIDTH) ** 2, BOX_HEIGHT)
         return (bottom - (level - draft)) / spacing, keep
 
