@@ -4,6 +4,7 @@ several spacings, one after the other (the data behind docs/validation.md, Buoya
 
     python benchmarks/buoyancy_sweep.py --device cpu                      # rulers, then the full sweep
     python benchmarks/buoyancy_sweep.py --skip-rulers --densities 150 950 --spacings 0.02
+    python benchmarks/buoyancy_sweep.py --skip-rulers --densities 470 --starts -0.5 0 0.5 surface  # where it starts
 
 Each row is appended to ``--out`` (CSV) as soon as its run ends, so a long sweep keeps what it has done.
 """
@@ -26,8 +27,8 @@ from sphere_newton.validation.buoyancy import DEPTH, DENSITIES, SPACINGS, TANK, 
 from sphere_newton.validation.water_level import check_rulers  # noqa: E402
 
 BOX_FIELDS = ["method", "body_force", "start", "tank", "depth", "box_density", "spacing", "box_particles_tall",
-              "particles", "draft_exact", "draft", "draft_error_signed", "level", "level_pressure", "draft_pressure", "level_kernel", "bottom",
-              "bottom_spread", "tilt_deg", "tilt_deg_max", "drift", "speed", "particles_lost", "wall_seconds"]
+              "particles", "draft_exact", "draft", "draft_error_signed", "level", "level_pressure", "draft_pressure",
+              "level_kernel", "bottom", "bottom_spread", "tilt_deg", "tilt_deg_max", "drift", "speed", "particles_lost", "wall_seconds"]
 RULER_FIELDS = ["particles", "spacing", "known_level", "volume_error", "pressure_error", "pressure_error_spacings",
                 "pressure_near_error", "pressure_near_error_spacings", "kernel_error", "kernel_error_spacings",
                 "pressure_slope", "density_mean", "wall_seconds"]

@@ -129,15 +129,16 @@ def test_a_heavy_box_settling_into_water_gains_no_energy(method):
 
 def test_a_box_released_below_its_draft_rises_back():
     """A 470 kg/m^3 box released half a spacing below its Archimedes position (the particles where it is left
-    out) rises: after 1.5 s it is at most 0.25 spacings too deep (measured 2026-12-21, CPU: +0.13 spacings after 2 s,
-    where the box released on the surface rests at +0.02; the surface correction lifts it only out of what its
-    energy tank holds, docs/validation.md, Buoyancy, "Where the box starts")."""
+    out, the lattice a layer deeper so that the level is the floating box's) rises: after 1.5 s it is at most 0.4
+    spacings too deep (measured 2026-12-21, CPU: +0.30 spacings after 1.5 s and 2 s, where the box released on the
+    surface rests at +0.02; the surface correction lifts it only out of what its energy tank holds,
+    docs/validation.md, Buoyancy, "Where the box starts")."""
     _, _, reached = placed_in_water(470.0, 0.02, -0.5)
     assert abs(reached + 0.5) < 0.1
     r = run_box(470.0, spacing=0.02, duration=1.5, average=0.3, device=DEVICE, start=-0.5)
     assert r["particles_lost"] == 0
     assert r["start"] == -0.5
-    assert (r["draft"] - r["draft_exact"]) / 0.02 < 0.25, r["draft"]
+    assert (r["draft"] - r["draft_exact"]) / 0.02 < 0.4, r["draft"]
 
 
 def test_buoyancy_start_is_checked():
@@ -146,7 +147,7 @@ def test_buoyancy_start_is_checked():
     with pytest.raises(ValueError, match="start"):
         build_buoyancy(500.0, 0.02, device=DEVICE, start=float("nan"))
     with pytest.raises(ValueError, match="start"):
-        placed_in_water(950.0, 0.02, -2.0)  # the 950 kg/m^3 box two spacings deeper would stand on the floor
+        placed_in_water(950.0, 0.02, -6.0)  # the 950 kg/m^3 box six spacings below its draft: under the floor
 
 
 def test_buoyancy_rejects_a_tank_too_narrow_or_water_too_shallow():

@@ -71,34 +71,43 @@ def _check_start(start) -> None:
 
 def placed_in_water(box_density: float, spacing: float, start: float, tank: float = TANK,
                     depth: float = DEPTH) -> tuple[np.ndarray, float, float]:
-    """The tank's lattice (:func:`~sphere_newton.scene.add_fluid_block`'s, ``depth`` deep) without the particles
-    closer than half a spacing to a box placed with its bottom ``start`` spacings above its Archimedes position
-    (negative: below), against the level the remaining particles give (:func:`~.water_level.volume_level`); the
-    particles left are no closer to the box than a wall's first layer sits (0.4 spacings, as :func:`held_body_force`
-    leaves, pressed a 150 kg/m^3 box hard enough at the start to raise the energy 9-59% in the first frame).
-    Returns the particles, the box's bottom [m] and the offset reached [spacings]: particles leave in whole layers,
-    so the level moves in steps as the box goes down; the nearest bottom on a scan of 0.01 spacings is taken, and
-    one more than 0.1 spacings from ``start`` (the box's bottom at least half a spacing above the floor) raises."""
-    counts = np.floor(np.array([tank, tank, depth]) / spacing + 1e-6).astype(int)
-    index = np.stack(np.meshgrid(*[np.arange(c) for c in counts], indexing="ij"), axis=-1).reshape(-1, 3)
-    grid = np.array([-tank / 2, -tank / 2, 0.0]) + (index + 0.5) * spacing
+    """The tank's lattice (:func:`~sphere_newton.scene.add_fluid_block`'s) without the particles closer than half a
+    spacing to a box placed with its bottom ``start`` spacings above its Archimedes position (negative: below),
+    against the level the remaining particles give (:func:`~.water_level.volume_level`). The particles left are
+    no closer to the box than a wall's first layer sits (0.4 spacings, as :func:`held_body_force` leaves, pressed a
+    150 kg/m^3 box hard enough at the start to raise the energy 9-59% in the first frame). The lattice takes the
+    whole layers that bring that level closest to where a box of this density floating on ``depth`` of water puts
+    it (the particles in the box's place are lost, above the level too), so the box starts as far above the floor
+    as one released on the surface ends. Returns the particles, the box's bottom [m] and the offset reached
+    [spacings]: particles leave in whole layers, so the level moves in steps as the box goes down; the nearest
+    bottom on a scan of 0.01 spacings is taken, and one more than 0.1 spacings from ``start`` raises."""
     half = (BOX_HALF_WIDTH, BOX_HALF_WIDTH, BOX_HEIGHT / 2)
     draft = BOX_HEIGHT * box_density / RHO_WATER
+    layers = int(math.floor(depth / spacing + 1e-6))
+    target = volume_level(layers * spacing * tank * tank + (2.0 * BOX_HALF_WIDTH) ** 2 * draft, tank * tank)
+    best = None
+    for extra in range(int(math.ceil(BOX_HEIGHT / spacing)) + 2):
+        counts = np.array([*np.floor(np.array([tank, tank]) / spacing + 1e-6).astype(int), layers + extra])
+        index = np.stack(np.meshgrid(*[np.arange(c) for c in counts], indexing="ij"), axis=-1).reshape(-1, 3)
+        grid = np.array([-tank / 2, -tank / 2, 0.0]) + (index + 0.5) * spacing
 
-    def offset(bottom: float) -> tuple[float, np.ndarray]:
-        sdf = shape_distance(grid - np.array([0.0, 0.0, bottom + half[2]]), int(newton.GeoType.BOX), half)[:, 0]
-        keep = sdf >= 0.5 * spacing
-        level = volume_level(keep.sum() * spacing**3, tank * tank, bottom, (2.0 * BOX_HALF_WIDTH) ** 2, BOX_HEIGHT)
-        return (bottom - (level - draft)) / spacing, keep
+        def offset(bottom: float, grid=grid) -> tuple[float, float, np.ndarray]:
+            sdf = shape_distance(grid - np.array([0.0, 0.0, bottom + half[2]]), int(newton.GeoType.BOX), half)[:, 0]
+            keep = sdf >= 0.5 * spacing
+            level = volume_level(keep.sum() * spacing**3, tank * tank, bottom, (2.0 * BOX_HALF_WIDTH) ** 2,
+                                 BOX_HEIGHT)
+            return (bottom - (level - draft)) / spacing, level, keep
 
-    bottoms = np.arange(0.5 * spacing, counts[2] * spacing + spacing, 0.01 * spacing)
-    misses = [abs(offset(b)[0] - start) for b in bottoms]
-    bottom = float(bottoms[int(np.argmin(misses))])
-    reached, keep = offset(bottom)
-    if abs(reached - start) > 0.1:
-        raise ValueError(f"start = {start!r} spacings cannot be reached in this tank (nearest: {reached:+.2f}, the "
-                         "box's bottom at least half a spacing above the floor)")
-    return grid[keep], bottom, float(reached)
+        bottoms = np.arange(0.5 * spacing, counts[2] * spacing + spacing, 0.01 * spacing)
+        misses = [abs(offset(b)[0] - start) for b in bottoms]
+        bottom = float(bottoms[int(np.argmin(misses))])
+        reached, level, keep = offset(bottom)
+        if abs(reached - start) <= 0.1 and (best is None or abs(level - target) < abs(best[3] - target)):
+            best = (grid[keep], bottom, float(reached), level)
+    if best is None:
+        raise ValueError(f"start = {start!r} spacings cannot be reached in this tank (the box's bottom at least half "
+                         "a spacing above the floor)")
+    return best[:3]
 
 
 def build_buoyancy(box_density: float, spacing: float = 0.02, device=None, substeps: int = 10,
