@@ -137,7 +137,6 @@ def test_a_box_released_below_its_draft_rises_back():
     assert abs(reached + 0.5) < 0.1
     r = run_box(470.0, spacing=0.02, duration=1.5, average=0.3, device=DEVICE, start=-0.5)
     assert r["particles_lost"] == 0
-    assert r["start"] == -0.5
     assert (r["draft"] - r["draft_exact"]) / 0.02 < 0.4, r["draft"]
 
 

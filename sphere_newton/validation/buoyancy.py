@@ -73,9 +73,9 @@ def placed_in_water(box_density: float, spacing: float, start: float, tank: floa
                     depth: float = DEPTH) -> tuple[np.ndarray, float, float]:
     """The tank's lattice (:func:`~sphere_newton.scene.add_fluid_block`'s) without the particles closer than half a
     spacing to a box placed with its bottom ``start`` spacings above its Archimedes position (negative: below),
-    against the level the remaining particles give (:func:`~.water_level.volume_level`). The particles left are
-    no closer to the box than a wall's first layer sits (0.4 spacings, as :func:`held_body_force` leaves, pressed a
-    150 kg/m^3 box hard enough at the start to raise the energy 9-59% in the first frame). The lattice takes the
+    against the level the remaining particles give (:func:`~.water_level.volume_level`). Half a spacing is where a
+    wall's first layer sits (0.4 spacings, what :func:`held_body_force` leaves around a held body, pressed a free
+    150 kg/m^3 box hard enough to raise the energy 9-59% in the first frame). The lattice takes the
     whole layers that bring that level closest to where a box of this density floating on ``depth`` of water puts
     it (the particles in the box's place are lost, above the level too), so the box starts as far above the floor
     as one released on the surface ends. Returns the particles, the box's bottom [m] and the offset reached
@@ -273,6 +273,7 @@ def held_body_force(shape: str = "box", spacing: float = 0.02, body_force: str =
     capsule of radius 0.03 m and half height 0.04 m (along z). The water is a lattice without the particles
     closer than 0.4 spacings to the body."""
     from ..coupling.fluid_rigid import FluidRigidCoupling
+
     if shape not in HELD_SHAPES:
         raise ValueError(f"shape must be one of {HELD_SHAPES}; got {shape!r}")
     if body_force not in FluidRigidCoupling.BODY_FORCES:
