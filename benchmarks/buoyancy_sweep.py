@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sphere_newton.sph.diagnostics import SimulationDivergedError  # noqa: E402
 from sphere_newton.sph.methods import all_methods  # noqa: E402
-from sphere_newton.validation.buoyancy import DEPTH, DENSITIES, SPACINGS, TANK, run_box  # noqa: E402
+from sphere_newton.validation.buoyancy import DEPTH, DENSITIES, SPACINGS, TANK, UnreachableStart, run_box  # noqa: E402
 from sphere_newton.validation.water_level import check_rulers  # noqa: E402
 
 BOX_FIELDS = ["method", "body_force", "start", "tank", "depth", "box_density", "spacing", "box_particles_tall",
@@ -88,7 +88,7 @@ def main(argv=None) -> int:
                 try:
                     r = run_box(rho, s, args.duration, device=device, method=args.method, tank=args.tank,
                                 depth=args.depth, body_force=args.body_force, start=box_start)
-                except (SimulationDivergedError, ValueError) as e:  # one box's failure is a result, not the end
+                except (SimulationDivergedError, UnreachableStart) as e:  # one box's failure is a result
                     where = "surface" if box_start is None else box_start
                     print(f"box {rho:g} kg/m^3, spacing {s:g} m, start {where}: {e}", flush=True)
                     continue

@@ -26,6 +26,7 @@ sys.path.insert(0, str(ROOT))
 
 from sphere_newton.scene import load_usd  # noqa: E402
 from sphere_newton.sph.config import parse_overrides  # noqa: E402
+from sphere_newton.validation.buoyancy import fluid_volume  # noqa: E402
 
 SCENE = ROOT / "benchmarks" / "scenes" / "ball_and_crate.usda"
 TANK_AREA = 0.4 * 0.4  # the stage's geometry (its masses are read from the model)
@@ -34,15 +35,15 @@ CRATE_SIZE = 0.1
 RHO_WATER = 1000.0
 
 
-def level_and_submersion(fluid_volume: float, ball_z: float, crate_z: float) -> tuple[float, float]:
+def level_and_submersion(volume: float, ball_z: float, crate_z: float) -> tuple[float, float]:
     """The water level that holds the fluid's volume beside both bodies' submerged parts (fixed point), and the
     crate's draft."""
-    level = fluid_volume / TANK_AREA
+    level = volume / TANK_AREA
     for _ in range(100):
         d = float(np.clip(level - (ball_z - BALL_RADIUS), 0.0, 2.0 * BALL_RADIUS))
         ball = math.pi * d * d * (3.0 * BALL_RADIUS - d) / 3.0
         draft = float(np.clip(level - (crate_z - CRATE_SIZE / 2), 0.0, CRATE_SIZE))
-        level = (fluid_volume + ball + CRATE_SIZE**2 * draft) / TANK_AREA
+        level = (volume + ball + CRATE_SIZE**2 * draft) / TANK_AREA
     return level, float(np.clip(level - (crate_z - CRATE_SIZE / 2), 0.0, CRATE_SIZE))
 
 
@@ -60,7 +61,7 @@ def main(argv=None) -> int:
     ball_mass, crate_mass = (float(m) for m in stepper.model.body_mass.numpy()[bodies])
     ball_density = ball_mass / (4.0 / 3.0 * math.pi * BALL_RADIUS**3)
     spacing = float(stepper.fluid.spacing)
-    fluid_volume = stepper.fluid.fluid_count * spacing**3  # the lattice cells the particles were made on
+    volume = fluid_volume(stepper.fluid, spacing)  # the lattice cells the particles were made on
     frames = int(round(args.duration / stepper.frame_dt))
     keep = int(round(0.5 / stepper.frame_dt))
     start = time.perf_counter()
@@ -71,11 +72,11 @@ def main(argv=None) -> int:
         if (frame + 1) % keep == 0:  # the crate's draft every 0.5 s (the level of this moment)
             z = stepper.state.body_q.numpy()[bodies, 2]
             print(f"  t = {(frame + 1) * stepper.frame_dt:.1f} s: crate draft "
-                  f"{1000 * level_and_submersion(fluid_volume, float(z[0]), float(z[1]))[1]:.1f} mm", flush=True)
+                  f"{1000 * level_and_submersion(volume, float(z[0]), float(z[1]))[1]:.1f} mm", flush=True)
         if frame >= frames - keep:
             heights.append(stepper.state.body_q.numpy()[bodies, 2])
     ball_z, crate_z = np.mean(heights, axis=0)
-    level, draft = level_and_submersion(fluid_volume, float(ball_z), float(crate_z))
+    level, draft = level_and_submersion(volume, float(ball_z), float(crate_z))
     exact = crate_mass / (RHO_WATER * CRATE_SIZE**2)
     print(f"body force {args.body_force}, config {overrides or 'as on the stage'}: {stepper.fluid.fluid_count} "
           f"particles, {args.duration:g} s, {time.perf_counter() - start:.0f} s wall")

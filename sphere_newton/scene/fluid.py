@@ -28,6 +28,17 @@ def particle_mass(spacing: float, density: float, kernel: str = "cubic", support
     return density / sum_w
 
 
+def lattice_points(lower, upper, spacing: float) -> np.ndarray:
+    """Cell centres of the cubic lattice of whole cells in ``[lower, upper]`` (N x 3 [m]; empty where an axis holds
+    less than a cell): the positions :func:`add_fluid_block` fills."""
+    lo, hi = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    counts = np.floor((hi - lo) / spacing + 1e-6).astype(int)
+    if np.any(counts < 1):
+        return np.zeros((0, 3))
+    grid = np.stack(np.meshgrid(*[np.arange(c) for c in counts], indexing="ij"), axis=-1).reshape(-1, 3)
+    return lo + (grid + 0.5) * spacing
+
+
 def add_fluid_block(
     builder: newton.ModelBuilder,
     lower: Sequence[float],
@@ -73,9 +84,7 @@ def add_fluid_block(
         raise ValueError(f"support_ratio must be in [1.5, 6] (support radius / spacing); got {support_ratio!r}")
     if np.any(hi - lo < spacing):
         raise ValueError(f"upper - lower must be at least one spacing on every axis; got lower={lo}, upper={hi}")
-    counts = np.floor((hi - lo) / spacing + 1e-6).astype(int)
-    grid = np.stack(np.meshgrid(*[np.arange(c) for c in counts], indexing="ij"), axis=-1).reshape(-1, 3)
-    pos = lo + (grid + 0.5) * spacing
+    pos = lattice_points(lo, hi, spacing)
     if jitter > 0.0:
         rng = np.random.default_rng(seed)
         pos = pos + rng.uniform(-jitter, jitter, pos.shape) * spacing

@@ -34,7 +34,7 @@ from ..sph.methods import all_methods, get_method
 from ..sph.solver import SolverSPH
 from .base import Container, Scene
 from .emitter import Emitter
-from .fluid import add_fluid_particles, spacing_for_count
+from .fluid import add_fluid_particles, lattice_points, spacing_for_count
 from .usd_emitters import build_usd_emitter, replicate_emitter
 from .usd_schema import (
     CLOTH_NS,
@@ -293,15 +293,6 @@ def winding_numbers(points: np.ndarray, triangles: np.ndarray, queries: np.ndarr
     return out
 
 
-def _lattice(lower: np.ndarray, upper: np.ndarray, spacing: float) -> np.ndarray:
-    """Cell centres of a cubic lattice in [lower, upper], as :func:`~sphere_newton.scene.fluid.add_fluid_block`."""
-    counts = np.floor((upper - lower) / spacing + 1e-6).astype(int)
-    if np.any(counts < 1):
-        return np.zeros((0, 3))
-    grid = np.stack(np.meshgrid(*[np.arange(c) for c in counts], indexing="ij"), axis=-1).reshape(-1, 3)
-    return lower + (grid + 0.5) * spacing
-
-
 def fill_positions(spec: FluidSpec, spacing: float | None = None) -> np.ndarray:
     """World positions of the particles of a fluid spec at ``spacing`` (default: the spec's).
 
@@ -322,7 +313,7 @@ def fill_positions(spec: FluidSpec, spacing: float | None = None) -> np.ndarray:
     corners = _transform_points(local, m)
     lower = np.round(corners.min(axis=0), BOUND_ROUNDING)
     upper = np.round(corners.max(axis=0), BOUND_ROUNDING)
-    pos = _lattice(lower, upper, s)
+    pos = lattice_points(lower, upper, s)
     if len(pos) == 0:
         return pos
     if not _is_translation_scale(m) or spec.geometry != "Cube":

@@ -27,7 +27,7 @@ import newton
 from ..coupling.stepper import SceneStepper
 from ..scene.bodies import add_free_box, add_rigid_floor, make_rigid_solver
 from ..scene.colliders import add_box_container
-from ..scene.fluid import add_fluid_block, add_fluid_particles
+from ..scene.fluid import add_fluid_block, add_fluid_particles, lattice_points
 from ..sph.body_surface import shape_distance
 from ..sph.config import SPHConfig
 from ..sph.solver import SolverSPH
@@ -62,6 +62,10 @@ def tank_height(depth: float = DEPTH) -> float:
     return max(TANK_HEIGHT, depth + 2.0 * BOX_HEIGHT)
 
 
+class UnreachableStart(ValueError):
+    """:func:`placed_in_water` cannot put the box ``start`` spacings from its draft in this tank."""
+
+
 def _check_start(start) -> None:
     if start is not None and not (isinstance(start, (int, float)) and not isinstance(start, bool)
                                   and math.isfinite(start)):
@@ -87,9 +91,8 @@ def placed_in_water(box_density: float, spacing: float, start: float, tank: floa
     target = volume_level(layers * spacing * tank * tank + (2.0 * BOX_HALF_WIDTH) ** 2 * draft, tank * tank)
     best = None
     for extra in range(int(math.ceil(BOX_HEIGHT / spacing)) + 2):
-        counts = np.array([*np.floor(np.array([tank, tank]) / spacing + 1e-6).astype(int), layers + extra])
-        index = np.stack(np.meshgrid(*[np.arange(c) for c in counts], indexing="ij"), axis=-1).reshape(-1, 3)
-        grid = np.array([-tank / 2, -tank / 2, 0.0]) + (index + 0.5) * spacing
+        top = (layers + extra) * spacing
+        grid = lattice_points((-tank / 2, -tank / 2, 0.0), (tank / 2, tank / 2, top), spacing)
 
         def offset(bottom: float, grid=grid) -> tuple[float, float, np.ndarray]:
             sdf = shape_distance(grid - np.array([0.0, 0.0, bottom + half[2]]), int(newton.GeoType.BOX), half)[:, 0]
@@ -98,15 +101,15 @@ def placed_in_water(box_density: float, spacing: float, start: float, tank: floa
                                  BOX_HEIGHT)
             return (bottom - (level - draft)) / spacing, level, keep
 
-        bottoms = np.arange(0.5 * spacing, counts[2] * spacing + spacing, 0.01 * spacing)
+        bottoms = np.arange(0.5 * spacing, top + spacing, 0.01 * spacing)
         misses = [abs(offset(b)[0] - start) for b in bottoms]
         bottom = float(bottoms[int(np.argmin(misses))])
         reached, level, keep = offset(bottom)
         if abs(reached - start) <= 0.1 and (best is None or abs(level - target) < abs(best[3] - target)):
             best = (grid[keep], bottom, float(reached), level)
     if best is None:
-        raise ValueError(f"start = {start!r} spacings cannot be reached in this tank (the box's bottom at least half "
-                         "a spacing above the floor)")
+        raise UnreachableStart(f"start = {start!r} spacings cannot be reached in this tank (the box's bottom at least "
+                               "half a spacing above the floor)")
     return best[:3]
 
 
@@ -335,4 +338,5 @@ def held_body_force(shape: str = "box", spacing: float = 0.02, body_force: str =
 
 
 __all__ = ["DENSITIES", "HELD_SHAPES", "SPACINGS", "build_buoyancy", "fluid_volume", "held_body_force",
-           "placed_in_water", "probes", "run_box", "tank_height", "tilt_degrees", "validate_buoyancy"]
+           "placed_in_water", "probes", "run_box", "tank_height", "tilt_degrees", "UnreachableStart",
+           "validate_buoyancy"]
