@@ -13,6 +13,9 @@
 #   convergence                          issue 17: the dam break, WCSPH on noslip, 8192 .. 131072 particles
 #   accuracy_mpm                         issue 17: the dam break, DFSPH and Newton's SolverImplicitMPM, same run
 #   spheric2_validation                  SPHERIC Test 2 against the MARIN experiment (DFSPH, 6 s), two resolutions
+#   buoyancy_refine                      issue 17: the buoyancy sweep's six boxes at 8, 12 and 16 particles per box
+#                                        height (the CPU sweep stops at 6), started on the surface; needs MuJoCo (.gpu/c)
+#   buoyancy_starts_refine               the start band (0.5 below, at, 0.5 above the draft) at 8 and 12 per box height
 # A part that fails (an option or scene that no longer exists) is logged and the next one runs.
 #
 # Results: only 8 files come back from $OUT, so every part writes under $WORK (default /tmp/gpu_all) and the
@@ -46,7 +49,8 @@ TOTAL=${TOTAL:-540}
 SCALE=${SCALE:-1}  # multiplies every part's timeout (SMOKE on a slow CPU: 10)
 RESERVE=8  # seconds kept back at the end for the last packing
 ALL="cube_wcsph cube_dfsph cube_pcisph scaling_small scaling_large long spheric2 waterfall bunny \
-envs_ClothCatch envs_ClothTransport envs_Pour cloth convergence accuracy_mpm spheric2_validation"
+envs_ClothCatch envs_ClothTransport envs_Pour cloth convergence accuracy_mpm spheric2_validation buoyancy_refine \
+buoyancy_starts_refine"
 PARTS=${PARTS:-$ALL}
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$ROOT"
@@ -63,7 +67,7 @@ if [ "$SMOKE" = 1 ]; then
   DEV=${DEVICE:-cpu}
   CUBE_N=1000; CUBE_FRAMES=1; WARMUP=2; SMALL="1000 3000"; LARGE="8000"; LONG_N=1000; LONG_STEPS=300
   LONG_S=15; SPH2_N=4000; SEED_N=1500; SEED_FRAMES=2; WORLDS="1 2"; ENV_STEPS=2; CLOTH_FRAMES=3
-  CONV_N="512 1152"; ACC_N="512"; S2_N="1000"; S2_T=0.2
+  CONV_N="512 1152"; ACC_N="512"; S2_N="1000"; S2_T=0.2; BUOY_S="0.02"; BUOY_T=0.2; BUOY_D="470"
 else
   DEV=${DEVICE:-cuda:0}
   CUBE_N=125000; CUBE_FRAMES=10; WARMUP=3; SMALL="10000 30000 100000 300000"; LARGE="1000000 3000000 8000000"
@@ -71,6 +75,7 @@ else
   WORLDS=${WORLDS:-"1 16 256 1024"}; ENV_STEPS=10; CLOTH_FRAMES=120
   CONV_N=${CONV_N:-"8192 18432 32768 73728 131072"}; ACC_N=${ACC_N:-"2048 8192 32768"}
   S2_N=${S2_N:-"100000 400000"}; S2_T=6
+  BUOY_S=${BUOY_S:-"0.01 0.006666666666666667 0.005"}; BUOY_T=2; BUOY_D=${BUOY_D:-"150 310 470 630 790 950"}
 fi
 
 pack() {  # $WORK -> $OUT/results.tgz, atomically
@@ -173,6 +178,19 @@ for name in $PARTS; do
     spheric2_validation)
       part "$name" 200 python3 benchmarks/validate_spheric2.py --device "$DEV" --particles $S2_N --duration $S2_T \
         --out "$WORK/$name" ;;
+    buoyancy_refine)  # one process per spacing, so a slow fine spacing cannot take the coarse ones' rows
+      mkdir -p "$WORK/$name"
+      for sp in $BUOY_S; do
+        part "${name}_$sp" 120 python3 benchmarks/buoyancy_sweep.py --device "$DEV" --skip-rulers \
+          --densities $BUOY_D --spacings "$sp" --duration $BUOY_T --out "$WORK/$name/buoyancy_sweep_$sp.csv"
+      done ;;
+    buoyancy_starts_refine)
+      mkdir -p "$WORK/$name"
+      for sp in $(echo $BUOY_S | cut -d" " -f1-2); do
+        part "${name}_$sp" 120 python3 benchmarks/buoyancy_sweep.py --device "$DEV" --skip-rulers \
+          --densities 150 470 790 --spacings "$sp" --starts -0.5 0 0.5 --duration $BUOY_T \
+          --out "$WORK/$name/buoyancy_starts_$sp.csv"
+      done ;;
     *) log "$name: unknown part (known: $ALL)" ;;
   esac
 done
