@@ -29,7 +29,7 @@ from sphere_newton.validation.water_level import check_rulers  # noqa: E402
 BOX_FIELDS = ["method", "body_force", "start", "tank", "depth", "box_density", "spacing", "box_particles_tall",
               "particles", "draft_exact", "draft", "draft_error_signed", "level", "level_pressure", "draft_pressure",
               "level_kernel", "bottom", "bottom_spread", "tilt_deg", "tilt_deg_max", "drift", "speed", "particles_lost",
-              "wall_seconds"]
+              "wall_seconds", "reaction_weight", "surface_weight"]
 RULER_FIELDS = ["particles", "spacing", "known_level", "volume_error", "pressure_error", "pressure_error_spacings",
                 "pressure_near_error", "pressure_near_error_spacings", "kernel_error", "kernel_error_spacings",
                 "pressure_slope", "density_mean", "wall_seconds"]

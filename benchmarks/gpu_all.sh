@@ -13,8 +13,8 @@
 #   convergence                          issue 17: the dam break, WCSPH on noslip, 8192 .. 131072 particles
 #   accuracy_mpm                         issue 17: the dam break, DFSPH and Newton's SolverImplicitMPM, same run
 #   spheric2_validation                  SPHERIC Test 2 against the MARIN experiment (DFSPH, 6 s), two resolutions
-#   buoyancy_refine                      issue 17: the buoyancy sweep's six boxes at 8, 12 and 16 particles per box
-#                                        height (the CPU sweep stops at 6), started on the surface; needs MuJoCo (.gpu/c)
+#   buoyancy_refine                      issue 17: the buoyancy sweep's six boxes at 8, 12 and 16 particles per
+#                                        box height, started on the surface; needs MuJoCo (.gpu/c)
 #   buoyancy_starts_refine               the start band (0.5 below, at, 0.5 above the draft) at 8 and 12 per box height
 # A part that fails (an option or scene that no longer exists) is logged and the next one runs.
 #

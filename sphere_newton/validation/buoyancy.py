@@ -172,14 +172,20 @@ def run_box(box_density: float, spacing: float = 0.02, duration: float = 3.0, av
             progress: Callable[[int, int], None] | None = None, method: str = "wcsph", tank: float = TANK,
             depth: float = DEPTH, body_force: str = "surface", start: float | None = None) -> dict:
     """Put one box on the water (or in it, ``start``), let it settle for ``duration`` seconds and report where it
-    floats (the tank, the water's depth, the body force and the start as :func:`build_buoyancy`'s)."""
+    floats (the tank, the water's depth, the body force and the start as :func:`build_buoyancy`'s).
+    ``reaction_weight`` and ``surface_weight`` are the vertical wall reaction ``R`` and surface force ``S`` of a
+    coupled step over the box's weight, averaged like the draft (``S``: NaN with ``body_force="reaction"``): at rest
+    the box gets ``R + s (S - R)``, ``s`` from the energy tank (coupling/fluid_rigid.py)."""
     model, fluid, stepper, body = build_buoyancy(box_density, spacing, device, method=method, tank=tank,
                                                  depth=depth, body_force=body_force, start=start)
     frames = int(round(duration / stepper.frame_dt))
     keep = max(1, int(round(average / stepper.frame_dt)))
     volume = fluid_volume(fluid, spacing)
     area, box_area = tank * tank, (2.0 * BOX_HALF_WIDTH) ** 2
-    bottoms, levels, tilts = [], [], []
+    bottoms, levels, tilts, reactions, surfaces = [], [], [], [], []
+    coupling = stepper.fluid_rigid
+    weight = box_density * box_area * BOX_HEIGHT * 9.81
+    step_dt = stepper.frame_dt / stepper.substeps
     for frame in range(frames):
         stepper.step()
         if frame >= frames - keep:
@@ -189,6 +195,9 @@ def run_box(box_density: float, spacing: float = 0.02, duration: float = 3.0, av
             bottoms.append(bottom)
             tilts.append(tilt)
             levels.append(volume_level(volume, area, bottom, box_area, BOX_HEIGHT))
+            # the last coupled step's vertical reaction R and surface force S (impulses over the step) per weight
+            reactions.append(float(coupling.impulse.numpy()[body][2]) / step_dt / weight)
+            surfaces.append(float(coupling.surface_impulse.numpy()[body][2]) / step_dt / weight)
         if progress is not None:
             progress(frame + 1, frames)
     state = stepper.state
@@ -225,6 +234,8 @@ def run_box(box_density: float, spacing: float = 0.02, duration: float = 3.0, av
         "drift": float(np.hypot(q[0], q[1])),
         "speed": float(np.linalg.norm(qd[:3])),
         "particles_lost": fluid.diagnostics()["particles_lost"],
+        "reaction_weight": float(np.mean(reactions)),
+        "surface_weight": float(np.mean(surfaces)) if body_force == "surface" else float("nan"),
     }
 
 
