@@ -132,12 +132,15 @@ def test_a_box_released_below_its_draft_rises_back():
     out, the lattice a layer deeper so that the level is the floating box's) rises: after 1.5 s it is at most 0.4
     spacings too deep (measured 2026-12-21, CPU: +0.30 spacings after 1.5 s and 2 s, where the box released on the
     surface rests at +0.02; the surface correction lifts it only out of what its energy tank holds,
-    docs/validation.md, Buoyancy, "Where the box starts")."""
+    docs/validation.md, Buoyancy, "Where the box starts"). Where it stops its weight lies between the wall reaction
+    and the surface force (measured R / W = 0.80, S / W = 1.01): the surface force alone would lift it, the tank
+    holds it (docs/validation.md, Buoyancy, "Under refinement", which cause holds a box)."""
     _, _, reached = placed_in_water(470.0, 0.02, -0.5)
     assert abs(reached + 0.5) < 0.1
     r = run_box(470.0, spacing=0.02, duration=1.5, average=0.3, device=DEVICE, start=-0.5)
     assert r["particles_lost"] == 0
     assert (r["draft"] - r["draft_exact"]) / 0.02 < 0.4, r["draft"]
+    assert r["reaction_weight"] < 0.9 and r["surface_weight"] > 1.0, (r["reaction_weight"], r["surface_weight"])
 
 
 def test_buoyancy_start_is_checked():
