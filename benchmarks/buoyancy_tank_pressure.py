@@ -22,37 +22,15 @@ import sys
 import time
 from pathlib import Path
 
-import newton
 import warp as wp
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from sphere_newton.coupling import SceneStepper  # noqa: E402
-from sphere_newton.scene.colliders import add_box_container  # noqa: E402
-from sphere_newton.scene.fluid import add_fluid_block  # noqa: E402
-from sphere_newton.sph import SolverSPH, SPHConfig  # noqa: E402
-from sphere_newton.validation.buoyancy import TANK, fluid_volume, probes, tank_height  # noqa: E402
+from sphere_newton.validation.buoyancy import TANK, build_water, fluid_volume, probes, tank_height  # noqa: E402
 from sphere_newton.validation.water_level import pressure_level, volume_level  # noqa: E402
 
 FIELDS = ["spacing", "layers", "particles", "level", "centre_slope", "centre_zero", "centre_zero_spacings",
           "probes_slope", "probes_zero", "probes_zero_spacings", "wall_seconds"]
-
-
-def settled_tank(spacing: float, depth: float, duration: float, device=None):
-    """The sweep's tank with ``depth`` of water and no box, stepped for ``duration`` s: (fluid, state)."""
-    builder = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, -9.81))
-    SolverSPH.register_custom_attributes(builder)
-    builder.begin_world()
-    height = tank_height(depth)
-    add_box_container(builder, (0.0, 0.0, height / 2), (TANK / 2, TANK / 2, height / 2))
-    add_fluid_block(builder, (-TANK / 2, -TANK / 2, 0.0), (TANK / 2, TANK / 2, depth), spacing)
-    builder.end_world()
-    model = builder.finalize(device=device)
-    fluid = SolverSPH(model, SPHConfig(method="wcsph", viscosity_alpha=0.1))
-    stepper = SceneStepper(model, fluid=fluid, frame_dt=1.0 / 60.0, substeps=10)
-    for _ in range(int(round(duration / stepper.frame_dt))):
-        stepper.step()
-    return fluid, stepper.state
 
 
 def main(argv=None) -> int:
@@ -72,7 +50,10 @@ def main(argv=None) -> int:
         writer.writeheader()
         for s in args.spacings:
             t0 = time.perf_counter()
-            fluid, state = settled_tank(s, args.depth, args.duration, args.device)
+            _, fluid, stepper = build_water(s, args.device, depth=args.depth)
+            for _ in range(int(round(args.duration / stepper.frame_dt))):
+                stepper.step()
+            state = stepper.state
             level = volume_level(fluid_volume(fluid, s), TANK * TANK)
             top = tank_height(args.depth)
             fits = {}

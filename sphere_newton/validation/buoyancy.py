@@ -39,6 +39,7 @@ DEPTH = 0.1  # water depth at rest, before the box [m]
 BOX_HEIGHT = 0.08  # [m]
 BOX_HALF_WIDTH = 0.06  # [m]
 RHO_WATER = 1000.0  # [kg/m^3]
+GRAVITY = 9.81  # [m/s^2]
 DRAFT_TOLERANCE = 0.03
 DENSITIES = (150.0, 310.0, 470.0, 630.0, 790.0, 950.0)  # the sweep's boxes [kg/m^3]
 SPACINGS = (0.02, 0.016, BOX_HEIGHT / 6.0)  # the box 4, 5 and 6 particles tall [m]
@@ -47,6 +48,10 @@ SPACINGS = (0.02, 0.016, BOX_HEIGHT / 6.0)  # the box 4, 5 and 6 particles tall 
 def _check(box_density: float, spacing: float, tank: float = TANK, depth: float = DEPTH) -> None:
     if not (isinstance(box_density, (int, float)) and box_density > 0.0):
         raise ValueError(f"box_density must be positive; got {box_density!r}")
+    _check_tank(spacing, tank, depth)
+
+
+def _check_tank(spacing: float, tank: float, depth: float) -> None:
     if not (isinstance(spacing, (int, float)) and 0.0 < spacing <= BOX_HEIGHT / 4.0 + 1e-12):
         raise ValueError(f"spacing must be in (0, {BOX_HEIGHT / 4.0:g}] m (the box at least four particles tall); "
                          f"got {spacing!r}")
@@ -60,6 +65,33 @@ def _check(box_density: float, spacing: float, tank: float = TANK, depth: float 
 def tank_height(depth: float = DEPTH) -> float:
     """The tank's height: :data:`TANK_HEIGHT`, or two box heights above deeper water [m]."""
     return max(TANK_HEIGHT, depth + 2.0 * BOX_HEIGHT)
+
+
+def _tank_builder(tank: float, height: float) -> newton.ModelBuilder:
+    """A builder with one world begun and the square tank (``tank`` wide, ``height`` tall) in it."""
+    builder = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, -GRAVITY))
+    SolverSPH.register_custom_attributes(builder)
+    builder.begin_world()
+    add_box_container(builder, (0.0, 0.0, height / 2), (tank / 2, tank / 2, height / 2))
+    return builder
+
+
+def _water(model: newton.Model, method: str) -> SolverSPH:
+    """The cases' fluid: ``method``, artificial viscosity 0.1."""
+    return SolverSPH(model, SPHConfig(method=method, viscosity_alpha=0.1))
+
+
+def build_water(spacing: float = 0.02, device=None, method: str = "wcsph", tank: float = TANK,
+                depth: float = DEPTH):
+    """The buoyancy tank and its water at rest without a box (``depth`` deep, whole layers); returns (model,
+    fluid, stepper)."""
+    _check_tank(spacing, tank, depth)
+    builder = _tank_builder(tank, tank_height(depth))
+    add_fluid_block(builder, (-tank / 2, -tank / 2, 0.0), (tank / 2, tank / 2, depth), spacing)
+    builder.end_world()
+    model = builder.finalize(device=device)
+    fluid = _water(model, method)
+    return model, fluid, SceneStepper(model, fluid=fluid, frame_dt=1.0 / 60.0, substeps=10)
 
 
 class UnreachableStart(ValueError):
@@ -124,11 +156,7 @@ def build_buoyancy(box_density: float, spacing: float = 0.02, device=None, subst
     (:class:`~sphere_newton.coupling.FluidRigidCoupling`)."""
     _check(box_density, spacing, tank, depth)
     _check_start(start)
-    builder = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, -9.81))
-    SolverSPH.register_custom_attributes(builder)
-    builder.begin_world()
-    height = tank_height(depth)
-    add_box_container(builder, (0.0, 0.0, height / 2), (tank / 2, tank / 2, height / 2))
+    builder = _tank_builder(tank, tank_height(depth))
     if start is None:
         add_fluid_block(builder, (-tank / 2, -tank / 2, 0.0), (tank / 2, tank / 2, depth), spacing)
         bottom = _lattice_top(spacing, depth)
@@ -140,7 +168,7 @@ def build_buoyancy(box_density: float, spacing: float = 0.02, device=None, subst
                         (BOX_HALF_WIDTH, BOX_HALF_WIDTH, BOX_HEIGHT / 2), box_density)
     builder.end_world()
     model = builder.finalize(device=device)
-    fluid = SolverSPH(model, SPHConfig(method=method, viscosity_alpha=0.1))
+    fluid = _water(model, method)
     stepper = SceneStepper(model, fluid=fluid, rigid=make_rigid_solver(model), frame_dt=1.0 / 60.0,
                            substeps=substeps, body_force=body_force)
     return model, fluid, stepper, body
@@ -184,7 +212,7 @@ def run_box(box_density: float, spacing: float = 0.02, duration: float = 3.0, av
     area, box_area = tank * tank, (2.0 * BOX_HALF_WIDTH) ** 2
     bottoms, levels, tilts, reactions, surfaces = [], [], [], [], []
     coupling = stepper.fluid_rigid
-    weight = box_density * box_area * BOX_HEIGHT * 9.81
+    weight = box_density * box_area * BOX_HEIGHT * GRAVITY
     step_dt = stepper.frame_dt / stepper.substeps
     for frame in range(frames):
         stepper.step()
@@ -297,10 +325,7 @@ def held_body_force(shape: str = "box", spacing: float = 0.02, body_force: str =
     if not 0.0 < average <= settle:
         raise ValueError(f"average must be in (0, settle]; got average={average!r}, settle={settle!r}")
     tank, depth, centre = 0.2, 0.2, np.array([0.0, 0.0, 0.09])
-    builder = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, -9.81))
-    SolverSPH.register_custom_attributes(builder)
-    builder.begin_world()
-    add_box_container(builder, (0.0, 0.0, TANK_HEIGHT / 2), (tank / 2, tank / 2, TANK_HEIGHT / 2))
+    builder = _tank_builder(tank, TANK_HEIGHT)
     n, nz = int(round(tank / spacing)), int(round(depth / spacing))
     xy = (np.arange(n) + 0.5) * tank / n - tank / 2
     z = (np.arange(nz) + 0.5) * depth / nz
@@ -325,7 +350,7 @@ def held_body_force(shape: str = "box", spacing: float = 0.02, body_force: str =
     add_fluid_particles(builder, grid[sdf >= 0.4 * spacing] + centre, spacing)
     builder.end_world()
     model = builder.finalize(device=device)
-    fluid = SolverSPH(model, SPHConfig(method=method, viscosity_alpha=0.1))
+    fluid = _water(model, method)
     stepper = SceneStepper(model, fluid=fluid, frame_dt=1.0 / 60.0, substeps=10, energy_bound=None)
     coupling = FluidRigidCoupling(fluid, model, body_force=body_force)
     fluid.substep_hooks.append(coupling)
@@ -340,7 +365,7 @@ def held_body_force(shape: str = "box", spacing: float = 0.02, body_force: str =
         if frame >= frames - keep:
             forces.append(coupling.applied.numpy()[body][:3] / stepper.frame_dt)
     force = np.mean(forces, axis=0)
-    archimedes = RHO_WATER * 9.81 * volume
+    archimedes = RHO_WATER * GRAVITY * volume
     return {"shape": shape, "spacing": float(spacing), "body_force": body_force, "method": method,
             "particles": fluid.fluid_count, "archimedes_N": archimedes, "force_z_N": float(force[2]),
             "error": float(force[2] / archimedes - 1.0), "force_side_N": float(np.hypot(force[0], force[1])),
@@ -348,6 +373,6 @@ def held_body_force(shape: str = "box", spacing: float = 0.02, body_force: str =
             "wall_seconds": time.perf_counter() - start}
 
 
-__all__ = ["DENSITIES", "HELD_SHAPES", "SPACINGS", "build_buoyancy", "fluid_volume", "held_body_force",
+__all__ = ["DENSITIES", "HELD_SHAPES", "SPACINGS", "build_buoyancy", "build_water", "fluid_volume", "held_body_force",
            "placed_in_water", "probes", "run_box", "tank_height", "tilt_degrees", "UnreachableStart",
            "validate_buoyancy"]
