@@ -194,6 +194,9 @@ def test_bad_values_raise_naming_the_field():
         FluidRigidCoupling(SolverSPH(model, SPHConfig(speed_of_sound=20.0, method="pcisph")))
     with pytest.raises(ValueError, match="SPHConfig.boundary 'simple'"):
         FluidRigidCoupling(SolverSPH(model, SPHConfig(speed_of_sound=20.0, boundary="simple")))
+    for bad in (0.0, -1.0, float("nan"), True):
+        with pytest.raises(ValueError, match="speed_window"):
+            FluidRigidCoupling(fluid, speed_window=bad)
     with pytest.raises(ValueError, match="substeps"):
         SceneStepper(model, fluid=fluid, substeps=0)
     with pytest.raises(ValueError, match="body_force"):
@@ -261,3 +264,50 @@ def test_steps_after_a_restore_repeat_exactly_on_water_and_cloth():
     assert stepper.fluid_cloth.contact_count > 0
     np.testing.assert_array_equal(runs[0][0], runs[1][0])
     np.testing.assert_array_equal(runs[0][1], runs[1][1])
+
+
+@pytest.mark.parametrize("c0, follows", [(5.0, 20.0), (5.0, -20.0), (-1.0, 20.0)])
+def test_the_surface_correction_leaves_out_the_part_that_follows_the_body_speed(c0, follows):
+    """The passive surface correction (``passive_surface_wrench``) on one body heaving at 0.1 m/s with a period of
+    0.4 s, the correction ``C = C0 + k v``. With ``k`` = 20 N s/m (a reaction that damps the body more than the
+    surface force does, as measured in the buoyancy case, docs/validation.md) the part that follows the speed is
+    left out: over the last second what is applied fits ``k`` within 10% of 0 and ``C0`` (5 N) within 5%. With
+    ``k`` = -20 N s/m (a correction that damps) the body gets ``C`` itself. Leaving the part out never turns the
+    correction around (``C0`` = -1 N: zero where ``C`` is positive), and the applied correction never does net
+    positive work on the body."""
+    from sphere_newton.coupling.fluid_rigid import passive_surface_wrench
+
+    dt, window = 1.0 / 600.0, 0.5
+    zero = wp.zeros(1, dtype=wp.spatial_vector, device=DEVICE)
+    moments = [wp.zeros(1, dtype=wp.spatial_vector, device=DEVICE) for _ in range(4)]
+    tank = wp.zeros(1, dtype=float, device=DEVICE)
+    applied = wp.zeros(1, dtype=wp.spatial_vector, device=DEVICE)
+    times = np.arange(int(3.0 / dt)) * dt
+    speeds, corrections, work = [], [], 0.0
+    for t in times:
+        v = 0.1 * np.sin(2.0 * np.pi * t / 0.4)
+        twist = np.zeros(6, dtype=np.float32)
+        twist[2] = v
+        surface = np.zeros(6, dtype=np.float32)
+        surface[2] = (c0 + follows * v) * dt
+        body_f = wp.zeros(1, dtype=wp.spatial_vector, device=DEVICE)
+        wp.launch(passive_surface_wrench, dim=1, device=DEVICE,
+                  inputs=[zero, wp.array([surface], dtype=wp.spatial_vector, device=DEVICE), zero,
+                          wp.array([twist], dtype=wp.spatial_vector, device=DEVICE), 1.0 / dt, dt / window,
+                          *moments, tank, applied, body_f])
+        speeds.append(v)
+        corrections.append(float(applied.numpy()[0][2]) / dt)
+        work += corrections[-1] * v * dt
+    v, c = np.array(speeds), np.array(corrections)
+    raw = c0 + follows * v
+    last = times > 2.0
+    if c0 > 0.0 and follows > 0.0:
+        k, fitted = np.polyfit(v[last], c[last], 1)
+        assert abs(k) < 0.1 * follows, k
+        assert abs(fitted - c0) < 0.05 * c0, fitted
+    elif c0 > 0.0:
+        assert np.allclose(c[last], raw[last], rtol=0.02), (c[last] - raw[last]).max()
+    assert np.all(c * raw >= -1e-9), (c * raw).min()
+    if c0 < 0.0:
+        assert np.any(c[raw > 0.0] == 0.0)
+    assert work <= 1e-9, work

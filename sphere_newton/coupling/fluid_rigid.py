@@ -20,13 +20,21 @@ With ``body_force="reaction"`` the bodies get ``R``: over a coupled step the flu
 equal and opposite momentum, but how much of the fluid's pressure ``R`` passes on depends on how far the particle
 layer next to a face sits from it (a floating box rode 2-35% too deep, docs/validation.md, Buoyancy). With
 ``body_force="surface"`` (the default) the coupling also integrates the fluid's pressure over each body's surface,
-``S`` (:mod:`sphere_newton.sph.body_surface`), and the body gets ``R + s (S - R)``: the correction ``S - R`` is
-the wall force's discretisation error, which the fluid does not take back, so it is kept **passive** by an energy
-tank per body (as in haptics' passivity control): the work ``W = (S - R) . v dt`` it would do on the body over
+``S`` (:mod:`sphere_newton.sph.body_surface`), and the body gets ``R + s C0`` (below): the correction ``C = S -
+R`` is the wall force's discretisation error, which the fluid does not take back, so it is kept **passive** by an energy
+tank per body (as in haptics' passivity control): the work ``W = C0 . v dt`` it would do on the body over
 the coming step (``v`` the body's twist now) is paid from what it has taken out before (``s = 1`` while ``W <= 0``,
 the tank filled by ``-W``; ``s = min(1, tank / W)`` otherwise). So the correction never adds energy to the scene
-(a box dropped on water gained 1.2% with it unchecked); at rest it applies in full. The fluid keeps ``-R``:
-the momentum it gives a body differs from the body's gain by the applied correction (docs/coupling.md).
+(a box dropped on water gained 1.2% with it unchecked); at rest it applies in full. ``C0`` is the correction
+without its part that follows the body's twist: ``R`` damps a moving body far more than ``S`` does (the particle
+layer at a face lags it), so ``C`` grows with the speed away from the water (``C = C0 + k v``, ``k`` 1.1-2.2
+times the weight per m/s, docs/validation.md, Buoyancy), and that part, undoing the fluid's damping, would drain
+the tank on every stroke until a box that sank too deep could not rise. ``k`` is found per body and component by
+an exponentially weighted regression of ``C`` on ``v`` over ``speed_window`` seconds (only where positive, and
+never so far that ``C0`` takes the other sign than ``C``: unbounded, a body struck by a blob got a braking
+correction that broke the momentum balance by 32% of what was exchanged).
+The fluid keeps ``-R``: the momentum it gives a body differs from the body's gain by the applied correction
+(docs/coupling.md).
 
 The fluid's last-resort wall contact (``advance_position``) adds what it takes out of particles touching a
 body (``SolverSPH.wall_contact_impulse``). After the fluid step the summed impulse divided by the step is the body
@@ -36,10 +44,15 @@ explicit coupling).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import warp as wp
 
 import newton
+
+SPEED_VARIANCE_FLOOR = wp.constant(1.0e-8)
+"""Added to the twist's variance in the regression [(m/s)^2, (rad/s)^2]: a body at rest has no speed to follow."""
 
 
 @wp.kernel
@@ -62,15 +75,37 @@ def passive_surface_wrench(
     contact_impulse: wp.array[wp.spatial_vector],
     body_qd: wp.array[wp.spatial_vector],
     inv_dt: float,
+    blend: float,
+    speed_mean: wp.array[wp.spatial_vector],
+    correction_mean: wp.array[wp.spatial_vector],
+    speed_square_mean: wp.array[wp.spatial_vector],
+    speed_correction_mean: wp.array[wp.spatial_vector],
     tank: wp.array[float],
     applied: wp.array[wp.spatial_vector],
     body_f: wp.array[wp.spatial_vector],
 ):
-    """The body's impulse ``R + s (S - R)`` (plus the wall contact's), ``s`` from the body's energy tank: the
-    correction may do positive work on the body only out of what it has taken out before."""
+    """The body's impulse ``R + s C0`` (plus the wall contact's): ``C0`` the correction ``C = S - R`` without its
+    part that follows the body's twist (per component ``k v``, ``k > 0`` from an exponentially weighted regression
+    of the correction on the twist, ``blend`` = step / window; ``C0`` never of the other sign than ``C``), ``s``
+    from the body's energy tank: the correction may do positive work on the body only out of what it has taken
+    out before."""
     b = wp.tid()
-    correction = surface[b] - reaction[b]
     qd = body_qd[b]
+    force = (surface[b] - reaction[b]) * inv_dt
+    speed_mean[b] = speed_mean[b] + blend * (qd - speed_mean[b])
+    correction_mean[b] = correction_mean[b] + blend * (force - correction_mean[b])
+    speed_square_mean[b] = speed_square_mean[b] + blend * (wp.cw_mul(qd, qd) - speed_square_mean[b])
+    speed_correction_mean[b] = speed_correction_mean[b] + blend * (wp.cw_mul(qd, force) - speed_correction_mean[b])
+    mean = speed_mean[b]
+    variance = speed_square_mean[b] - wp.cw_mul(mean, mean)
+    covariance = speed_correction_mean[b] - wp.cw_mul(mean, correction_mean[b])
+    static = force
+    for i in range(6):
+        follows = wp.max(covariance[i] / (variance[i] + SPEED_VARIANCE_FLOOR), 0.0)
+        # never past zero: what is left out may not turn the correction around
+        static[i] = force[i] - follows * qd[i]
+        static[i] = wp.where(force[i] >= 0.0, wp.max(static[i], 0.0), wp.min(static[i], 0.0))
+    correction = static / inv_dt
     work = wp.dot(wp.spatial_top(correction), wp.spatial_top(qd)) + wp.dot(wp.spatial_bottom(correction),
                                                                           wp.spatial_bottom(qd))
     s = float(1.0)
@@ -84,11 +119,17 @@ def passive_surface_wrench(
 
 
 @wp.kernel
-def reset_tanks(body_world: wp.array[wp.int32], mask: wp.array[wp.int32], tank: wp.array[float]):
+def reset_tanks(body_world: wp.array[wp.int32], mask: wp.array[wp.int32], tank: wp.array[float],
+                speed_mean: wp.array[wp.spatial_vector], correction_mean: wp.array[wp.spatial_vector],
+                speed_square_mean: wp.array[wp.spatial_vector], speed_correction_mean: wp.array[wp.spatial_vector]):
     b = wp.tid()
     w = body_world[b]
     if w < 0 or mask[w] != 0:
         tank[b] = 0.0
+        speed_mean[b] = wp.spatial_vector()
+        correction_mean[b] = wp.spatial_vector()
+        speed_square_mean[b] = wp.spatial_vector()
+        speed_correction_mean[b] = wp.spatial_vector()
 
 
 class FluidRigidCoupling:
@@ -105,10 +146,18 @@ class FluidRigidCoupling:
 
     BODY_FORCES = ("surface", "reaction")
 
-    def __init__(self, fluid, model: newton.Model | None = None, body_force: str = "surface"):
+    SPEED_WINDOW = 0.5
+    """Default time constant [s] of the regression that finds the correction's part following the body's twist."""
+
+    def __init__(self, fluid, model: newton.Model | None = None, body_force: str = "surface",
+                 speed_window: float = SPEED_WINDOW):
         cfg = fluid.config
         if body_force not in self.BODY_FORCES:
             raise ValueError(f"body_force must be one of {self.BODY_FORCES}; got {body_force!r}")
+        if not (isinstance(speed_window, (int, float)) and not isinstance(speed_window, bool)
+                and math.isfinite(speed_window) and speed_window > 0.0):
+            raise ValueError(f"speed_window must be a positive number of seconds; got {speed_window!r}")
+        self.speed_window = float(speed_window)
         if not fluid.supports_two_way_rigid:
             raise ValueError(f"SPHConfig.method {cfg.method!r} with SPHConfig.boundary {cfg.boundary!r} gives no "
                              "wall reaction for two-way rigid coupling")
@@ -128,6 +177,9 @@ class FluidRigidCoupling:
         """Per body: the energy [J] the surface correction has taken out and may give back."""
         self.applied = wp.zeros(model.body_count, dtype=wp.spatial_vector, device=device)
         """What the bodies got in the last coupled step (impulse, wall contact included)."""
+        self.speed_moments = [wp.zeros(model.body_count, dtype=wp.spatial_vector, device=device) for _ in range(4)]
+        """Per body, exponentially weighted over ``speed_window``: the means of the twist ``v``, the correction
+        ``C = S - R`` (as a force), ``v * v`` and ``v * C`` (per component), the regression's sums."""
         self.total_impulse = np.zeros(6)  # host sum over all coupled steps (diagnostic), see :meth:`apply`
         self.track_total = False
         if body_force == "surface":
@@ -154,7 +206,8 @@ class FluidRigidCoupling:
         if self.body_force == "surface":
             wp.launch(passive_surface_wrench, dim=self.model.body_count,
                       inputs=[self.impulse, self.surface_impulse, self.fluid.wall_contact_impulse, state.body_qd,
-                              1.0 / float(dt), self.tank, self.applied, state.body_f], device=device)
+                              1.0 / float(dt), min(1.0, float(dt) / self.speed_window), *self.speed_moments,
+                              self.tank, self.applied, state.body_f], device=device)
         else:
             wp.launch(impulse_to_wrench, dim=self.model.body_count,
                       inputs=[self.impulse, self.fluid.wall_contact_impulse, 1.0 / float(dt), self.applied,
@@ -162,15 +215,16 @@ class FluidRigidCoupling:
         if self.track_total:
             self.total_impulse += self.applied.numpy().sum(axis=0)
 
-    def save_state(self) -> wp.array:
-        """A device copy of the energy tanks (for :meth:`restore_state`)."""
-        return wp.clone(self.tank)
+    def save_state(self) -> list[wp.array]:
+        """Device copies of the energy tanks and the regression's sums (for :meth:`restore_state`)."""
+        return [wp.clone(a) for a in (self.tank, *self.speed_moments)]
 
-    def restore_state(self, saved: wp.array) -> None:
-        wp.copy(self.tank, saved)
+    def restore_state(self, saved: list[wp.array]) -> None:
+        for dst, src in zip((self.tank, *self.speed_moments), saved, strict=True):
+            wp.copy(dst, src)
 
     def reset_worlds(self, mask: wp.array) -> None:
         """Empty the energy tanks of the bodies in the worlds where ``mask`` (device int32, one per world) is set
         (and of the bodies of every world)."""
-        wp.launch(reset_tanks, dim=self.model.body_count, inputs=[self.model.body_world, mask, self.tank],
-                  device=self.model.device)
+        wp.launch(reset_tanks, dim=self.model.body_count,
+                  inputs=[self.model.body_world, mask, self.tank, *self.speed_moments], device=self.model.device)
