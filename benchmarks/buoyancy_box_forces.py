@@ -19,7 +19,8 @@ force, 10 coupled steps a frame):
     python benchmarks/buoyancy_box_forces.py --density 790 --spacing 0.016
     python benchmarks/buoyancy_box_forces.py --density 950 --spacing 0.01
 
-Prints both tables and appends a row to ``--out`` (CSV).
+The draft here takes the bottom face's centre without correcting for tilt (``run_box`` corrects it: they differ
+by about 0.6% for a box tilted 8 degrees). Prints both tables and appends a row to ``--out`` (CSV).
 """
 
 from __future__ import annotations
@@ -98,28 +99,32 @@ def main(argv=None) -> int:
     t, v, r, srf, contact, applied, tank = series.T
     bottom, level = float(np.mean(bottoms)), float(np.mean(levels))
     exact = B.BOX_HEIGHT * args.density / B.RHO_WATER
-    a, b = np.polyfit(np.concatenate(deep_z), np.concatenate(deep_p), 1)  # p = a z + b in the deep water
-    zu, pu = np.concatenate(under_z), np.concatenate(under_p)
     rest = t > t[-1] - args.average
+    surface_pressure = float(np.mean(srf[rest])) * weight / box_area
     print(f"box {args.density:g} kg/m^3, spacing {s:g} m: draft error {100 * ((level - bottom) / exact - 1):+.2f}% "
           f"(volume ruler), first layer {np.mean(gaps):.3f} spacings under the face")
-    print("| layer under the face | depth [spacings] | pressure [Pa] | deep water's line there [Pa] | ratio |")
-    print("| --- | --- | --- | --- | --- |")
-    ratios = []
-    for k in range(6):
-        m = (zu >= k * s) & (zu < (k + 1) * s)
-        if not m.any():
-            break
-        depth = float(np.mean(zu[m]))
-        line = a * (bottom - depth) + b
-        ratios.append(float(np.mean(pu[m])) / line)
-        print(f"| {k + 1} | {depth / s:.3f} | {np.mean(pu[m]):.1f} | {line:.1f} | {ratios[-1]:.4f} |")
-    deeper = (zu >= s) & (zu < 6 * s)
-    c1, c0 = np.polyfit(-zu[deeper], pu[deeper], 1)
-    surface_pressure = float(np.mean(srf[rest])) * weight / box_area
-    print(f"deep water: slope / rho0 g {-a / (B.RHO_WATER * B.GRAVITY):.4f}, zero {(-b / a - level) / s:+.3f} "
-          f"spacings from the volume ruler; S / face area {surface_pressure:.1f} Pa, layers 2-6 carried to the "
-          f"face {c0:.1f} Pa")
+    ratios, deep_slope, deep_zero, at_face = [], float("nan"), float("nan"), float("nan")
+    zu, pu = np.concatenate(under_z), np.concatenate(under_p)
+    deep_z, deep_p = np.concatenate(deep_z), np.concatenate(deep_p)
+    if bottom < 4.5 * s:
+        print("too little water under the box for the pressure profile (fewer than four layers below it)")
+    else:
+        a, b = np.polyfit(deep_z, deep_p, 1)  # p = a z + b in the deep water
+        deep_slope, deep_zero = -a / (B.RHO_WATER * B.GRAVITY), (-b / a - level) / s
+        print("| layer under the face | depth [spacings] | pressure [Pa] | deep water's line there [Pa] | ratio |")
+        print("| --- | --- | --- | --- | --- |")
+        for k in range(6):
+            m = (zu >= k * s) & (zu < (k + 1) * s)
+            if not m.any():
+                break
+            depth = float(np.mean(zu[m]))
+            line = a * (bottom - depth) + b
+            ratios.append(float(np.mean(pu[m])) / line)
+            print(f"| {k + 1} | {depth / s:.3f} | {np.mean(pu[m]):.1f} | {line:.1f} | {ratios[-1]:.4f} |")
+        deeper = (zu >= s) & (zu < 6 * s)
+        at_face = float(np.polyfit(-zu[deeper], pu[deeper], 1)[1])
+        print(f"deep water: slope / rho0 g {deep_slope:.4f}, zero {deep_zero:+.3f} spacings from the volume ruler; "
+              f"S / face area {surface_pressure:.1f} Pa, layers 2-6 carried to the face {at_face:.1f} Pa")
     c = srf - r
     drop = _fit(t, v, c, 0.0, 0.5)
     settled = _fit(t, v, c, 0.5, t[-1] + 1.0)
@@ -132,9 +137,10 @@ def main(argv=None) -> int:
           f"tank {np.mean(tank[rest]):.2e} J (peak {tank.max():.2e} J at {t[int(np.argmax(tank))]:.2f} s)")
     row = {"box_density": args.density, "spacing": s, "duration": args.duration,
            "draft_error": (level - bottom) / exact - 1.0, "first_gap": float(np.mean(gaps)),
-           "first_layer_ratio": ratios[0], "second_layer_ratio": ratios[1] if len(ratios) > 1 else float("nan"),
-           "deep_slope": -a / (B.RHO_WATER * B.GRAVITY), "deep_zero_minus_level": (-b / a - level) / s,
-           "surface_pressure": surface_pressure, "layers_at_face": float(c0),
+           "first_layer_ratio": ratios[0] if ratios else float("nan"),
+           "second_layer_ratio": ratios[1] if len(ratios) > 1 else float("nan"),
+           "deep_slope": deep_slope, "deep_zero_minus_level": deep_zero,
+           "surface_pressure": surface_pressure, "layers_at_face": at_face,
            "reaction_weight": float(np.mean(r[rest])), "surface_weight": float(np.mean(srf[rest])),
            "contact_weight": float(np.mean(contact[rest])), "k_drop": drop[1], "corr_drop": drop[2],
            "k_rest": settled[1], "corr_rest": settled[2], "wall_seconds": time.perf_counter() - t0}

@@ -10,6 +10,10 @@ where the line reaches zero, against the level the fluid's volume gives (docs/va
 
     python benchmarks/buoyancy_tank_pressure.py --device cpu
     python benchmarks/buoyancy_tank_pressure.py --device cpu --spacings 0.02 --depth 0.2
+    python benchmarks/buoyancy_tank_pressure.py --device cpu --spacings 0.01 --average 0.5 --out ...
+
+``--average T`` fits every frame of the last ``T`` seconds and averages the fits (one frame's fit follows the
+water's pressure oscillation, a few percent in slope from frame to frame).
 
 Prints a table and writes ``--out`` (CSV, a row as soon as its run ends).
 """
@@ -22,6 +26,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import warp as wp
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -39,6 +44,8 @@ def main(argv=None) -> int:
     p.add_argument("--spacings", type=float, nargs="+", default=[0.02, 0.016, 0.013333333333333334, 0.01])
     p.add_argument("--depth", type=float, default=0.1)
     p.add_argument("--duration", type=float, default=2.0)
+    p.add_argument("--average", type=float, default=0.0, help="seconds of frames whose fits are averaged (0: the "
+                   "last frame's)")
     p.add_argument("--out", default="docs/buoyancy_tank_pressure.csv")
     args = p.parse_args(argv)
     out = Path(args.out)
@@ -51,15 +58,20 @@ def main(argv=None) -> int:
         for s in args.spacings:
             t0 = time.perf_counter()
             _, fluid, stepper = build_water(s, args.device, depth=args.depth)
-            for _ in range(int(round(args.duration / stepper.frame_dt))):
-                stepper.step()
-            state = stepper.state
+            frames = int(round(args.duration / stepper.frame_dt))
+            keep = max(1, int(round(args.average / stepper.frame_dt)))
             level = volume_level(fluid_volume(fluid, s), TANK * TANK)
             top = tank_height(args.depth)
-            fits = {}
-            for name, xy in (("centre", ((0.0, 0.0),)), ("probes", probes())):
-                zero, slope = pressure_level(fluid, state, xy, top, bottom=2.0 * s, margin=fluid.support_radius)
-                fits[name] = (slope, zero)
+            samples = {"centre": [], "probes": []}
+            for frame in range(frames):
+                stepper.step()
+                if frame < frames - keep:
+                    continue
+                for name, xy in (("centre", ((0.0, 0.0),)), ("probes", probes())):
+                    zero, slope = pressure_level(fluid, stepper.state, xy, top, bottom=2.0 * s,
+                                                 margin=fluid.support_radius)
+                    samples[name].append((slope, zero))
+            fits = {name: tuple(np.mean(v, axis=0)) for name, v in samples.items()}
             row = {"spacing": s, "layers": round(args.depth / s), "particles": fluid.fluid_count, "level": level,
                    "wall_seconds": time.perf_counter() - t0}
             for name, (slope, zero) in fits.items():
