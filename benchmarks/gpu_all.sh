@@ -18,6 +18,16 @@
 #   buoyancy_starts_refine               the start band (0.5 below, at, 0.5 above the draft) at 8 and 12 per box height
 # A part that fails (an option or scene that no longer exists) is logged and the next one runs.
 #
+# Kernels compiled ahead (the eleventh session's H100 spent every part's timeout before a line came back, most
+# likely compiling): Warp's NVRTC runs without a GPU, so on the CPU machine
+#   SMOKE=1 SCALE=10 TOTAL=20000 PY="python3 benchmarks/warp_aot.py --cache .gpu/d/warp --" bash benchmarks/gpu_all.sh
+#   tar cJf .gpu/d.tar.xz -C .gpu/d warp && rm -rf .gpu/d/warp && mv .gpu/d.tar.xz .gpu/d/warpcache.tar.xz
+# runs every part tiny on the CPU and writes the sm_90 CUBIN of each module it loaded; a
+# call with carry [".gpu/d"] and `mkdir -p /opt/sphere-gpu/warpcache && tar xJf .gpu/d/warpcache.tar.xz -C
+# /opt/sphere-gpu/warpcache --strip-components=1` puts them where this script points WARP_CACHE_PATH (and then
+# runs every part through `warp_aot.py --use-cubin`, so that Warp loads CUBIN, not PTX). The log
+# counts, per part, the modules Warp loaded "(cached)" and those it "(compiled)".
+#
 # Results: only 8 files come back from $OUT, so every part writes under $WORK (default /tmp/gpu_all) and the
 # whole of $WORK is re-packed into $OUT/results.tgz after each part and every 30 s; $OUT/gpu_all.log is the log
 # (start, end, exit status and last lines of each part). Then, on the CPU machine:
@@ -47,14 +57,19 @@ OUT=${OUT:-/tmp/gpu_all_out}
 WORK=${WORK:-/tmp/gpu_all}
 TOTAL=${TOTAL:-540}
 SCALE=${SCALE:-1}  # multiplies every part's timeout (SMOKE on a slow CPU: 10)
+PY=${PY:-python3}  # every part's interpreter (the AOT precompile wraps it: see "Kernels compiled ahead" above)
 RESERVE=8  # seconds kept back at the end for the last packing
-ALL="cube_wcsph cube_dfsph cube_pcisph scaling_small scaling_large long spheric2 waterfall bunny \
+ALL="warm cube_wcsph cube_dfsph cube_pcisph scaling_small scaling_large long warm_more spheric2 waterfall bunny \
 envs_ClothCatch envs_ClothTransport envs_Pour cloth convergence accuracy_mpm spheric2_validation buoyancy_refine \
 buoyancy_starts_refine"
 PARTS=${PARTS:-$ALL}
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$ROOT"
 export PYTHONUNBUFFERED=1
+if [ -z "${WARP_CACHE_PATH:-}" ] && [ -d /opt/sphere-gpu/warpcache ]; then  # the precompiled CUBINs
+  export WARP_CACHE_PATH=/opt/sphere-gpu/warpcache
+  [ "$PY" = python3 ] && PY="python3 benchmarks/warp_aot.py --use-cubin --"
+fi
 export MUJOCO_GL=${MUJOCO_GL:-disable}  # no rendering: MuJoCo steps the Pour cup only
 [ -n "${PYTHONPATH:-}" ] && export PYTHONPATH="$ROOT:$ROOT/envs:$PYTHONPATH" || export PYTHONPATH="$ROOT:$ROOT/envs"
 START=$(date +%s)
@@ -100,6 +115,7 @@ part() {  # part NAME SECONDS COMMAND...: run under timeout (cut to the budget l
   local note=""; [ $rc = 124 ] || [ $rc = 137 ] && note=" (TIMED OUT: partial results kept)"
   log "$name: rc=$rc after $(( $(date +%s) - t0 ))s$note"
   echo "$name rc=$rc wall=$(( $(date +%s) - t0 ))s timeout=${t}s$note" >> "$WORK/status.txt"
+  log "$name: modules $(grep -c '(cached)' "$WORK/$name.txt") cached, $(grep -c '(compiled)' "$WORK/$name.txt") compiled"
   grep -v -e '^Module ' -e 'Warp DeprecationWarning' "$WORK/$name.txt" | tail -n 6 | sed "s/^/    | /" | tee -a "$LOG"
   pack
 }
@@ -133,11 +149,27 @@ EOF
   cat COMMIT 2>/dev/null || git log -1 --format="commit %H %s" 2>/dev/null || echo "commit: (no git)"
 } > "$WORK/card.txt"
 cat "$WORK/card.txt" | tee -a "$LOG"
-log "device $DEV, SMOKE=$SMOKE, budget ${TOTAL}s, parts: $PARTS"
+log "device $DEV, SMOKE=$SMOKE, budget ${TOTAL}s, kernel cache ${WARP_CACHE_PATH:-(default)}, parts: $PARTS"
 
-B="python3 -m sphere_newton.cli bench performance --device $DEV"
+B="$PY -m sphere_newton.cli bench performance --device $DEV"
 for name in $PARTS; do
   case $name in
+    warm)  # each scene once, tiny (the sizes of SMOKE), so that every module is loaded before the timed parts
+      part "${name}_perf" 150 $B --verbose --out "$WORK/$name/perf" --scenes cube waterfall bunny --methods wcsph dfsph pcisph \
+        --variants hashgrid sorted cells tiles --particles 1000 --frames 1 --warmup 1 ;;
+    warm_more)  # the same for the other parts' scenes (envs, cloth, the dam break, SPHERIC Test 2, buoyancy)
+      name=warm
+      part "${name}_spheric2" 40 $B --verbose --out "$WORK/$name/spheric2" --scenes spheric2 --methods wcsph dfsph \
+        --variants hashgrid --particles 4000 --frames 1 --warmup 1 --frame-dt 0.002
+      part "${name}_envs" 90 $PY benchmarks/bench_envs.py --device "$DEV" --tasks ClothCatch ClothTransport Pour \
+        --worlds 1 2 --steps 2 --warmup 1 --out "$WORK/$name/envs.csv"
+      part "${name}_cloth" 60 $PY benchmarks/bench_cloth.py --device "$DEV" --frames 3 --out "$WORK/$name/cloth.md"
+      part "${name}_accuracy" 90 $PY -m sphere_newton.cli bench accuracy --verbose --device "$DEV" --cases dambreak \
+        --methods wcsph dfsph newton_mpm --particles 512 --out "$WORK/$name/accuracy"
+      part "${name}_convergence" 60 $PY -m sphere_newton.cli bench convergence --verbose --device "$DEV" \
+        --boundary noslip --particles 512 --out "$WORK/$name/convergence"
+      part "${name}_buoyancy" 60 $PY benchmarks/buoyancy_sweep.py --device "$DEV" --skip-rulers --densities 470 \
+        --spacings 0.02 --duration 0.05 --out "$WORK/$name/buoyancy.csv" ;;
     cube_wcsph|cube_dfsph|cube_pcisph)
       m=${name#cube_}; t=115; [ "$m" != wcsph ] && t=60  # 4 variants
       part "$name" $t $B --out "$WORK/$name" --methods "$m" --variants hashgrid sorted cells tiles --particles $CUBE_N \
@@ -149,7 +181,7 @@ for name in $PARTS; do
       part "$name" 80 $B --out "$WORK/$name" --methods wcsph --variants "$(best_variant)" --particles $LARGE \
         --frames 3 --warmup 2 --frame-dt 0.002 ;;
     long)
-      part "$name" $(( LONG_S + 30 )) python3 benchmarks/bench_long.py --device "$DEV" --scene cube \
+      part "$name" $(( LONG_S + 30 )) $PY benchmarks/bench_long.py --device "$DEV" --scene cube \
         --particles $LONG_N --method wcsph --variant "$(best_variant)" --steps $LONG_STEPS --seconds $LONG_S \
         --out "$WORK/long/long.json" ;;
     spheric2)
@@ -164,30 +196,30 @@ for name in $PARTS; do
         --particles $SEED_N --frames $SEED_FRAMES --warmup 5 ;;
     envs_*)
       mkdir -p "$WORK/envs"
-      part "$name" 35 python3 benchmarks/bench_envs.py --device "$DEV" --tasks "${name#envs_}" --worlds $WORLDS \
+      part "$name" 35 $PY benchmarks/bench_envs.py --device "$DEV" --tasks "${name#envs_}" --worlds $WORLDS \
         --steps $ENV_STEPS --warmup 2 --out "$WORK/envs/$name.csv" ;;
     cloth)
-      part "$name" 30 python3 benchmarks/bench_cloth.py --device "$DEV" --frames $CLOTH_FRAMES \
+      part "$name" 30 $PY benchmarks/bench_cloth.py --device "$DEV" --frames $CLOTH_FRAMES \
         --out "$WORK/cloth_bench.md" ;;
     convergence)
-      part "$name" 240 python3 -m sphere_newton.cli bench convergence --device "$DEV" --boundary noslip \
+      part "$name" 240 $PY -m sphere_newton.cli bench convergence --device "$DEV" --boundary noslip \
         --particles $CONV_N --out "$WORK/$name" ;;
     accuracy_mpm)
-      part "$name" 240 python3 -m sphere_newton.cli bench accuracy --device "$DEV" --cases dambreak \
+      part "$name" 240 $PY -m sphere_newton.cli bench accuracy --device "$DEV" --cases dambreak \
         --methods dfsph newton_mpm --particles $ACC_N --out "$WORK/$name" ;;
     spheric2_validation)
-      part "$name" 200 python3 benchmarks/validate_spheric2.py --device "$DEV" --particles $S2_N --duration $S2_T \
+      part "$name" 200 $PY benchmarks/validate_spheric2.py --device "$DEV" --particles $S2_N --duration $S2_T \
         --out "$WORK/$name" ;;
     buoyancy_refine)  # one process per spacing, so a slow fine spacing cannot take the coarse ones' rows
       mkdir -p "$WORK/$name"
       for sp in $BUOY_S; do
-        part "${name}_$sp" 120 python3 benchmarks/buoyancy_sweep.py --device "$DEV" --skip-rulers \
+        part "${name}_$sp" 120 $PY benchmarks/buoyancy_sweep.py --device "$DEV" --skip-rulers \
           --densities $BUOY_D --spacings "$sp" --duration $BUOY_T --out "$WORK/$name/buoyancy_sweep_$sp.csv"
       done ;;
     buoyancy_starts_refine)
       mkdir -p "$WORK/$name"
       for sp in $(echo $BUOY_S | cut -d" " -f1-2); do
-        part "${name}_$sp" 120 python3 benchmarks/buoyancy_sweep.py --device "$DEV" --skip-rulers \
+        part "${name}_$sp" 120 $PY benchmarks/buoyancy_sweep.py --device "$DEV" --skip-rulers \
           --densities 150 470 790 --spacings "$sp" --starts -0.5 0 0.5 --duration $BUOY_T \
           --out "$WORK/$name/buoyancy_starts_$sp.csv"
       done ;;

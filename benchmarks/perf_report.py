@@ -79,6 +79,8 @@ def load_folder(folder: Path) -> dict:
         res["status"] = (folder / "status.txt").read_text().splitlines()
     for path in sorted(folder.rglob("performance.json")):
         part = path.parent.relative_to(folder).as_posix()
+        if part.split("/")[0] == "warm":  # gpu_all.sh's warm-up at 1,000 particles: loads kernels, times nothing
+            continue
         for r in json.loads(path.read_text()):
             r.update(part=part, source=str(folder), status="current")
             if res.get("commit"):
