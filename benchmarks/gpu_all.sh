@@ -20,11 +20,13 @@
 #
 # Kernels compiled ahead (the eleventh session's H100 spent every part's timeout before a line came back, most
 # likely compiling): Warp's NVRTC runs without a GPU, so on the CPU machine
-#   SMOKE=1 SCALE=10 TOTAL=20000 PY="python3 benchmarks/warp_aot.py --cache .gpu/d/warp --" bash benchmarks/gpu_all.sh
-#   tar cJf .gpu/d.tar.xz -C .gpu/d warp && rm -rf .gpu/d/warp && mv .gpu/d.tar.xz .gpu/d/warpcache.tar.xz
-# runs every part tiny on the CPU and writes the sm_90 CUBIN of each module it loaded; a
-# call with carry [".gpu/d"] and `mkdir -p /opt/sphere-gpu/warpcache && tar xJf .gpu/d/warpcache.tar.xz -C
-# /opt/sphere-gpu/warpcache --strip-components=1` puts them where this script points WARP_CACHE_PATH (and then
+#   SMOKE=1 SCALE=40 TOTAL=30000 PY="python3 benchmarks/warp_aot.py --cache .gpu/d/warp --" bash benchmarks/gpu_all.sh
+#   mkdir -p .gpu/k && tar cJf .gpu/k/warpcache.tar.xz --exclude='*.cu' --exclude='*_p[0-9]*_t[0-9]*' -C .gpu/d warp
+# runs every part tiny on the CPU and writes the sm_90 CUBIN of each module it loaded (PARTS="warm" alone covers
+# the Cube, Waterfall and Bunny: 19 modules, ~18 min on 2 cores, 1.2 MB packed); the call with carry [".gpu/b",
+# ".gpu/k"] and `mkdir -p /opt/sphere-gpu/warpcache && tar xJf .gpu/k/warpcache.tar.xz -C
+# /opt/sphere-gpu/warpcache --strip-components=1` before install.sh puts them where this script points
+# WARP_CACHE_PATH (and then
 # runs every part through `warp_aot.py --use-cubin`, so that Warp loads CUBIN, not PTX). The log
 # counts, per part, the modules Warp loaded "(cached)" and those it "(compiled)".
 #

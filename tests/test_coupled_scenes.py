@@ -53,6 +53,28 @@ def test_waterfall_emits_on_schedule_and_keeps_every_particle():
     assert x[:, 2].min() < 0.3  # the sheet has fallen past the ledge's top (0.5 m)
 
 
+def test_waterfall_at_its_seed_size_leaves_the_nozzle_uncompressed():
+    """At the seed's 20,000 particles (0.0142 m) the sheet slows a little as it leaves the ledge; before the
+    emitter's inflow buffer the newest layers were pushed back to where the next were placed, and the Waterfall
+    blew up at 0.09 s (density 1.31 rest, on an H100 and on the CPU). Eight frames carry it past that."""
+    scene = make_scene("waterfall", device=DEVICE)
+    assert scene.fluid.fluid_count >= 19_000  # the seed size
+    worst = 0.0
+    for _ in range(8):
+        scene.stepper.step()
+        worst = max(worst, scene.fluid.diagnostics()["max_density_ratio"])
+    emitter = scene.stepper.emitters[0]
+    assert emitter.emitted >= 14  # 0.133 s of a layer every 9.5 ms
+    assert worst < 1.05  # a free sheet: nowhere compressed by more than the WCSPH's few per cent
+    flags = scene.model.particle_flags.numpy()[emitter.first:emitter.first + emitter.emitted * emitter.layer_size]
+    x = scene.state.particle_q.numpy()[emitter.first:emitter.first + emitter.emitted * emitter.layer_size]
+    ahead = (x - np.asarray(emitter.origin)) @ (np.asarray(emitter.velocity) / np.linalg.norm(emitter.velocity))
+    held = (flags & (1 << 8)) != 0  # INFLOW: still moving at the nozzle's velocity
+    assert held.any() and not held.all()
+    # placed where it will be at the step's end, then flown a step: held no further than a spacing and two steps
+    assert ahead[held].max() < emitter.spacing + 2.0 * np.linalg.norm(emitter.velocity) * scene.frame_dt
+
+
 @pytest.mark.parametrize("approach_only", [False, True])
 def test_bunny_scene_runs_two_seconds_without_crossings_penetrations_or_losses(approach_only):
     """Also with approach-only contact velocities, which left 2 crossings (frames 88 and 93) before the resolve's

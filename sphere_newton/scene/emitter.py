@@ -4,7 +4,9 @@
 :func:`add_emitter` adds the particles (without ``ParticleFlags.ACTIVE``, parked in a line behind the nozzle)
 and returns an :class:`Emitter`; after ``finalize`` the scene stepper calls :meth:`Emitter.emit` before each
 step. A layer is a disc of particles on a square lattice across the nozzle; layer ``L`` leaves the nozzle at
-``start + L spacing / speed`` and is placed where it has flown to by the end of the emitting call.
+``start + L spacing / speed`` and is placed where it has flown to by the end of the emitting call. It moves at
+the nozzle's velocity (the inflow buffer: the ``INFLOW`` particle flag) until an emitting call finds it
+``inflow_length`` (one spacing) past the nozzle, as the water in a nozzle is driven by what is behind it.
 
 Every emitter is scheduled on the device: its layer count (``emitted``), its schedule (start, seconds between
 layers) and its nozzle offsets are device arrays, and a launch switches on what is due by a device clock, so a
@@ -26,7 +28,7 @@ import warp as wp
 
 import newton
 
-from ..sph.params import ACTIVE
+from ..sph.params import ACTIVE, INFLOW
 from ..sph.solver import SolverSPH
 from .fluid import _vec3, particle_mass
 
@@ -74,7 +76,33 @@ def activate_due_layers(
     age = t - (start + float(layer) * layer_dt)
     x[i] = origin + world_offset[w] + offsets[k % layer_size] + velocity * age
     v[i] = velocity
-    flags[i] = flags[i] | ACTIVE
+    flags[i] = flags[i] | ACTIVE | INFLOW
+
+
+@wp.kernel
+def release_inflow(
+    first: int,
+    world_stride: int,
+    per_world: int,
+    origin: wp.vec3,
+    velocity: wp.vec3,
+    inflow_length: float,
+    world_offset: wp.array[wp.vec3],
+    flags: wp.array[wp.int32],
+    x: wp.array[wp.vec3],
+):
+    """Let the emitter's particles that are ``inflow_length`` past the nozzle (along its velocity) go: from
+    here on the fluid's forces move them."""
+    tid = wp.tid()
+    w = tid / per_world
+    i = w * world_stride + first + tid % per_world
+    f = flags[i]
+    if (f & INFLOW) == 0:
+        return
+    speed = wp.length(velocity)
+    if speed > 0.0 and wp.dot(x[i] - origin - world_offset[w], velocity) < inflow_length * speed:
+        return
+    flags[i] = f & ~INFLOW
 
 
 @wp.kernel
@@ -130,6 +158,14 @@ class Emitter:
     """Worlds the emitter runs in, each on its own clock (:meth:`replicate`); 0: one world."""
     world_stride: int = 0
     """Particles per world: world ``w``'s copy of the emitter starts at ``first + w world_stride``."""
+    inflow_length: float | None = None
+    """How far past the nozzle [m] an emitted particle still moves at the nozzle's velocity (the inflow buffer,
+    ``INFLOW`` in :mod:`sphere_newton.sph.particles`; None: one spacing). The check runs at each emitting call
+    (each coupled step), so a particle is held until it is between ``inflow_length`` and ``inflow_length`` plus
+    one step's flight past the nozzle. Without the buffer the sheet ahead, slowing, pushed the newest layers back
+    to where the next layers are placed, which then landed on them (the seed Waterfall blew up so at 20,000
+    particles: density 1.31 rest at 0.09 s). A nozzle closer than a few spacings to the water it feeds still
+    places layers into it: keep it clear of the pool."""
     _offsets: wp.array | None = None
     _new_interval: float | None = None  # a rate change, applied by apply_rate_change()
     _start0: float | None = None  # the start before any rate change (reset() goes back to it)
@@ -217,6 +253,10 @@ class Emitter:
         read, capturable); for a replicated emitter ``clock`` holds one time per world."""
         self.prepare(model.device)
         worlds = max(self.worlds, 1)
+        inflow = self.spacing if self.inflow_length is None else float(self.inflow_length)
+        wp.launch(release_inflow, dim=worlds * self.count,
+                  inputs=[self.first, self.world_stride, self.count, wp.vec3(*self.origin), wp.vec3(*self.velocity),
+                          inflow, self._world_offset, model.particle_flags, state.particle_q], device=model.device)
         wp.launch(activate_due_layers, dim=worlds * self.count,
                   inputs=[self.first, self.world_stride, self.layers, self.layer_size, self._offsets,
                           wp.vec3(*self.origin), wp.vec3(*self.velocity), self._schedule, clock, float(lead),
@@ -253,7 +293,7 @@ class Emitter:
             raise ValueError(f"worlds must be a positive integer; got {worlds!r}")
         e = Emitter(self.first, self.layers, self.layer_size, self.origin, self.velocity, self.spacing, self.start,
                     self.offsets, interval=self.interval, name=self.name, worlds=worlds,
-                    world_stride=int(world_stride))
+                    world_stride=int(world_stride), inflow_length=self.inflow_length)
         e.prepare(device)
         return e
 

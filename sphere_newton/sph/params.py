@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import warp as wp
 
-from .particles import ACTIVE, is_fluid
+from .particles import ACTIVE, INFLOW, is_fluid
 from .smoothing import kernel_w
 
-__all__ = ["ACTIVE", "FluidParams", "is_fluid", "mirrored_gradient", "pressure_weight", "self_density",
+__all__ = ["ACTIVE", "INFLOW", "FluidParams", "is_fluid", "mirrored_gradient", "pressure_weight", "self_density",
            "wall_pressure_accel", "wall_support_accel"]
 
 

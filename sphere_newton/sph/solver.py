@@ -69,7 +69,7 @@ from .diagnostics import (
 )
 from .methods import get_method
 from .neighbors import TRAVERSAL_CELLS, TRAVERSAL_HASHGRID, CellGrid, NeighborSearch, cell_coords, cell_row, grid_point
-from .params import ACTIVE, FluidParams, wall_pressure_accel, wall_support_accel
+from .params import ACTIVE, INFLOW, FluidParams, wall_pressure_accel, wall_support_accel
 from .particles import FluidParticles, NeighborList, ParticleView, WallTerms, fluid_at
 from .reorder import CellReorder
 from .smoothing import KERNEL_IDS, kernel_w
@@ -245,7 +245,8 @@ def advance_position(
     stats: wp.array[wp.float32],
     wall_impulse: wp.array[wp.spatial_vector],
 ):
-    """Update velocities (``v + dt a``, or the method's or XSPH's final ones) and positions, keep particles out
+    """Update velocities (``v + dt a``, or the method's or XSPH's final ones; an ``INFLOW`` particle keeps its
+    nozzle velocity) and positions, keep particles out
     of colliders, count the ones that leave the domain, and flag NaNs and speed blow-ups (a flagged substep
     writes nothing, so the state never holds NaNs). Also reduces the largest speed for the next CFL step.
 
@@ -262,6 +263,8 @@ def advance_position(
         vi = v_final[i]
     else:
         vi = fp.v[i] + dt * (accel[i] + accel_p[i])
+    if (fp.flags[i] & INFLOW) != 0:  # in its emitter's inflow buffer: driven at the nozzle's velocity
+        vi = fp.v[i]
     xi = fp.x[i] + dt * vi
     if not (vec_finite(xi) and vec_finite(vi)):
         flag_divergence(status, stats, S_NAN, 0.0)
