@@ -41,6 +41,12 @@ TASK_WIDTH = 32
 BLOCK_DIM = 32
 """Lanes per block asked of ``wp.launch_tiled`` (what a CUDA block gets)."""
 
+# The module's own block size is the tiled launch's: every kernel here then compiles once, for 32 lanes, and
+# Warp's ahead-of-time compile (benchmarks/warp_aot.py) writes that variant. With Warp's default of 256 the
+# tiled launch needed a second build of the module at first use on a GPU, longer than a benchmark part's
+# timeout (2026-12-21, H100: the `tiles` rows never came).
+wp.set_module_options({"block_dim": BLOCK_DIM})
+
 
 @wp.func
 def record_neighbor(ids: wp.array[wp.int32], n: int, i: int, count: int, capacity: int, j: int):
