@@ -4,6 +4,7 @@ device-scheduled) switches on the same particles at the same places as one host-
 and its worlds reset on their own."""
 
 import numpy as np
+import pytest
 import warp as wp
 
 import newton
@@ -82,3 +83,11 @@ def test_stepper_runs_replicated_emitters_on_world_clocks_and_rolls_back():
     stepper.reset_worlds(np.array([True, False, False]))
     assert np.allclose(stepper.world_time.numpy(), [0.0, 0.05, 0.05])
     assert batched.emitted_per_world()[0] == 0 and batched.emitted_per_world()[1] == emitted[1]
+
+
+def test_inflow_length_must_be_a_length():
+    world = newton.ModelBuilder(up_axis=newton.Axis.Z)
+    for bad in (-0.01, float("nan"), "0.02", True):
+        with pytest.raises(ValueError, match="inflow_length"):
+            add_emitter(world, (0.0, 0.0, 0.5), (0.0, 0.0, -0.5), 0.035, 0.02, 0.3, inflow_length=bad)
+    assert add_emitter(world, (0.0, 0.0, 0.5), (0.0, 0.0, -0.5), 0.035, 0.02, 0.3, inflow_length=0).inflow_length == 0.0

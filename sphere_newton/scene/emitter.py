@@ -368,6 +368,7 @@ def add_emitter(
     layers: int | None = None,
     support_ratio: float = 2.0,
     centred: bool = False,
+    inflow_length: float | None = None,
 ) -> Emitter:
     """Pre-allocate a jet of fluid particles leaving ``origin`` with ``velocity`` for ``duration`` seconds.
 
@@ -392,6 +393,8 @@ def add_emitter(
         support_ratio: Kernel support radius / spacing.
         centred: A round nozzle's lattice has a point on the nozzle's centre (False: the centre lies between
             four points).
+        inflow_length: How far past the nozzle [m] a new particle keeps the nozzle's velocity
+            (:attr:`Emitter.inflow_length`; None: one spacing, 0: released at the next emitting call).
     """
     o = _vec3("origin", origin)
     vel = _vec3("velocity", velocity)
@@ -403,6 +406,9 @@ def add_emitter(
             raise ValueError(f"{name} must be a positive number; got {value!r}")
     if width is not None and not (isinstance(width, (int, float)) and width > 0):
         raise ValueError(f"width must be a positive number or None; got {width!r}")
+    if inflow_length is not None and (isinstance(inflow_length, bool) or not isinstance(inflow_length, (int, float))
+                                      or not math.isfinite(inflow_length) or inflow_length < 0):
+        raise ValueError(f"inflow_length must be a number >= 0 [m] or None; got {inflow_length!r}")
     d = vel / speed
     if axes is None:
         helper = np.array([0.0, 0.0, 1.0]) if abs(d[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
@@ -441,4 +447,5 @@ def add_emitter(
                            "sph:spacing": [float(spacing)] * n},
     )
     return Emitter(first, layers, len(offsets), tuple(float(a) for a in o), tuple(float(a) for a in vel),
-                   float(spacing), float(start), offsets, interval=interval)
+                   float(spacing), float(start), offsets, interval=interval,
+                   inflow_length=None if inflow_length is None else float(inflow_length))

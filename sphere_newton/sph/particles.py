@@ -18,8 +18,8 @@ ACTIVE = wp.constant(int(newton.ParticleFlags.ACTIVE))
 INFLOW = wp.constant(1 << 8)
 """A particle flag of sphere-newton's own (Newton uses bits 0 and 1): a fluid particle still in its emitter's
 inflow buffer. It moves at the velocity the nozzle gave it, pressure and gravity notwithstanding, as the fluid
-inside a real nozzle is driven by what is behind it; the emitter clears the flag once the particle is a
-support radius past the nozzle (:class:`~sphere_newton.scene.emitter.Emitter`)."""
+inside a real nozzle is driven by what is behind it; the emitter clears the flag once the particle is
+``Emitter.inflow_length`` (one spacing) past the nozzle (:class:`~sphere_newton.scene.emitter.Emitter`)."""
 
 
 @wp.struct
