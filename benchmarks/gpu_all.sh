@@ -160,7 +160,7 @@ for name in $PARTS; do
       part "${name}_perf" 150 $B --verbose --out "$WORK/$name/perf" --scenes cube waterfall bunny --methods wcsph dfsph pcisph \
         --variants hashgrid sorted cells tiles --particles 1000 --frames 1 --warmup 1 ;;
     warm_more)  # the same for the other parts' scenes (envs, cloth, the dam break, SPHERIC Test 2, buoyancy)
-      name=warm
+      name=warm  # its parts are named and filed as the warm-up's (warm_*, under $WORK/warm)
       part "${name}_spheric2" 40 $B --verbose --out "$WORK/$name/spheric2" --scenes spheric2 --methods wcsph dfsph \
         --variants hashgrid --particles 4000 --frames 1 --warmup 1 --frame-dt 0.002
       part "${name}_envs" 90 $PY benchmarks/bench_envs.py --device "$DEV" --tasks ClothCatch ClothTransport Pour \

@@ -12,6 +12,7 @@ import warp as wp
 import newton
 from sphere_newton.scene import SCENES, make_scene
 from sphere_newton.sph.methods import all_methods
+from sphere_newton.sph.particles import INFLOW
 from sphere_newton.colliders import GEO_MESH, local_sdf
 from sphere_newton.validation.buoyancy import BOX_HEIGHT, build_buoyancy, placed_in_water, run_box
 from sphere_newton.validation.cloth_barrier import validate_cloth_barrier
@@ -69,7 +70,7 @@ def test_waterfall_at_its_seed_size_leaves_the_nozzle_uncompressed():
     flags = scene.model.particle_flags.numpy()[emitter.first:emitter.first + emitter.emitted * emitter.layer_size]
     x = scene.state.particle_q.numpy()[emitter.first:emitter.first + emitter.emitted * emitter.layer_size]
     ahead = (x - np.asarray(emitter.origin)) @ (np.asarray(emitter.velocity) / np.linalg.norm(emitter.velocity))
-    held = (flags & (1 << 8)) != 0  # INFLOW: still moving at the nozzle's velocity
+    held = (flags & int(INFLOW)) != 0  # still moving at the nozzle's velocity
     assert held.any() and not held.all()
     # placed where it will be at the step's end, then flown a step: held no further than a spacing and two steps
     assert ahead[held].max() < emitter.spacing + 2.0 * np.linalg.norm(emitter.velocity) * scene.frame_dt

@@ -53,6 +53,7 @@ def activate_due_layers(
     offsets: wp.array[wp.vec3],
     origin: wp.vec3,
     velocity: wp.vec3,
+    inflow_length: float,  # how far past the nozzle a particle keeps the nozzle's velocity
     schedule: wp.array[float],  # (start, seconds between layers)
     clock: wp.array[float],  # [worlds] the time of each world
     lead: float,  # emit for clock + lead (the end of the coming step)
@@ -62,47 +63,30 @@ def activate_due_layers(
     x: wp.array[wp.vec3],
     v: wp.array[wp.vec3],
 ):
+    """Switch on the layers due by ``clock + lead``, in the inflow buffer (``INFLOW``); let the particles of the
+    layers out before that leave the buffer once they are ``inflow_length`` past the nozzle."""
     tid = wp.tid()
     per_world = layers * layer_size
     w = tid / per_world
     k = tid % per_world
     layer = k / layer_size
+    i = w * world_stride + first + k
+    if layer < emitted[w]:
+        f = flags[i]
+        if (f & INFLOW) != 0:
+            speed = wp.length(velocity)
+            if speed == 0.0 or wp.dot(x[i] - origin - world_offset[w], velocity) >= inflow_length * speed:
+                flags[i] = f & ~INFLOW
+        return
     t = clock[w] + lead
     start = schedule[0]
     layer_dt = schedule[1]
-    if layer < emitted[w] or layer >= layers_due(t, start, layer_dt, layers, emitted[w]):
+    if layer >= layers_due(t, start, layer_dt, layers, emitted[w]):
         return
-    i = w * world_stride + first + k
     age = t - (start + float(layer) * layer_dt)
     x[i] = origin + world_offset[w] + offsets[k % layer_size] + velocity * age
     v[i] = velocity
     flags[i] = flags[i] | ACTIVE | INFLOW
-
-
-@wp.kernel
-def release_inflow(
-    first: int,
-    world_stride: int,
-    per_world: int,
-    origin: wp.vec3,
-    velocity: wp.vec3,
-    inflow_length: float,
-    world_offset: wp.array[wp.vec3],
-    flags: wp.array[wp.int32],
-    x: wp.array[wp.vec3],
-):
-    """Let the emitter's particles that are ``inflow_length`` past the nozzle (along its velocity) go: from
-    here on the fluid's forces move them."""
-    tid = wp.tid()
-    w = tid / per_world
-    i = w * world_stride + first + tid % per_world
-    f = flags[i]
-    if (f & INFLOW) == 0:
-        return
-    speed = wp.length(velocity)
-    if speed > 0.0 and wp.dot(x[i] - origin - world_offset[w], velocity) < inflow_length * speed:
-        return
-    flags[i] = f & ~INFLOW
 
 
 @wp.kernel
@@ -254,12 +238,9 @@ class Emitter:
         self.prepare(model.device)
         worlds = max(self.worlds, 1)
         inflow = self.spacing if self.inflow_length is None else float(self.inflow_length)
-        wp.launch(release_inflow, dim=worlds * self.count,
-                  inputs=[self.first, self.world_stride, self.count, wp.vec3(*self.origin), wp.vec3(*self.velocity),
-                          inflow, self._world_offset, model.particle_flags, state.particle_q], device=model.device)
         wp.launch(activate_due_layers, dim=worlds * self.count,
                   inputs=[self.first, self.world_stride, self.layers, self.layer_size, self._offsets,
-                          wp.vec3(*self.origin), wp.vec3(*self.velocity), self._schedule, clock, float(lead),
+                          wp.vec3(*self.origin), wp.vec3(*self.velocity), inflow, self._schedule, clock, float(lead),
                           self._world_offset, self._emitted, model.particle_flags, state.particle_q,
                           state.particle_qd], device=model.device)
         wp.launch(count_due_layers, dim=worlds, inputs=[self._schedule, self.layers, clock, float(lead), self._emitted],
